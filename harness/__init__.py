@@ -1,0 +1,38 @@
+"""mapf-harness: compare MAPF methods on the MovingAI benchmark, including how
+much information about other agents each one uses (Information Units)."""
+
+from __future__ import annotations
+
+from .hookspecs import hookimpl
+from .interfaces import (
+    Dataset,
+    ExecutionReport,
+    Executor,
+    Meter,
+    Parameter,
+    SolveContext,
+    Solver,
+    SolverOutput,
+)
+from .ledger import Disclosure, InformationLedger
+from .model import Cell, GridMap, Instance, Provenance
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "Cell",
+    "Dataset",
+    "Disclosure",
+    "ExecutionReport",
+    "Executor",
+    "GridMap",
+    "InformationLedger",
+    "Instance",
+    "Meter",
+    "Parameter",
+    "Provenance",
+    "SolveContext",
+    "Solver",
+    "SolverOutput",
+    "hookimpl",
+]

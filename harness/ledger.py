@@ -1,0 +1,101 @@
+"""The information ledger: every piece of other-agent information a method gives
+to an agent is recorded here as a disclosure.
+
+One *item* is one other agent's state (a cell, or a cell at a timestep) and
+counts one Information Unit (IU), the paper's unit. Items are kept as compact
+int32 rows ``(about, row, col, timestep)``; ``about`` is -1 when the recipient
+is not told whose state it is (an anonymous forbidden cell), ``timestep`` is -1
+for a cell without a time.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Iterable, Iterator, Sequence
+
+import numpy as np
+
+#: Kinds used by the built-in plugins; methods may add their own.
+KNOWN_KINDS = ("static-cells", "dynamic-subpath", "occupancy", "reservation", "fov", "message", "constraint")
+
+Item = tuple[int, int, int, int]
+
+
+@dataclass(frozen=True)
+class Disclosure:
+    recipient: int
+    kind: str
+    items: np.ndarray  # shape (n, 4), int32: about, row, col, timestep
+
+    @property
+    def information_units(self) -> int:
+        return int(self.items.shape[0])
+
+    def cells(self) -> list[tuple[int, int, int]]:
+        """The disclosed states as ``(row, col, timestep)``, as an agent view sees them."""
+        return [(int(r), int(c), int(t)) for _, r, c, t in self.items]
+
+
+class InformationLedger:
+    """Collects disclosures for one run; meters read it afterwards."""
+
+    def __init__(self, agents: int) -> None:
+        self.agents = agents
+        self._disclosures: list[Disclosure] = []
+
+    def disclose(self, recipient: int, kind: str, items: Iterable[Sequence[int]]) -> Disclosure:
+        """Record that ``recipient`` is given ``items`` (each ``(about, row, col, t)``).
+
+        Items about the recipient itself are not other-agent information and are
+        refused, so a method cannot inflate or blur its count by accident.
+        """
+        if not 0 <= recipient < self.agents:
+            raise ValueError(f"recipient {recipient} is not an agent of this instance")
+        rows = np.asarray(list(items) if not isinstance(items, np.ndarray) else items, dtype=np.int32)
+        if rows.size == 0:
+            rows = np.zeros((0, 4), dtype=np.int32)
+        if rows.ndim != 2 or rows.shape[1] != 4:
+            raise ValueError("each disclosed item is (about, row, col, timestep)")
+        if np.any(rows[:, 0] == recipient):
+            raise ValueError(f"agent {recipient} cannot be disclosed its own state")
+        disclosure = Disclosure(recipient, kind, rows)
+        self._disclosures.append(disclosure)
+        return disclosure
+
+    def __iter__(self) -> Iterator[Disclosure]:
+        return iter(self._disclosures)
+
+    def __len__(self) -> int:
+        return len(self._disclosures)
+
+    @property
+    def information_units(self) -> int:
+        return sum(d.information_units for d in self._disclosures)
+
+    def addressed_to(self, recipient: int) -> list[Disclosure]:
+        return [d for d in self._disclosures if d.recipient == recipient]
+
+    # Storage: a ledger travels from the solver's process and into the store.
+    def to_arrays(self) -> dict[str, np.ndarray]:
+        kinds = sorted({d.kind for d in self._disclosures})
+        code = {k: i for i, k in enumerate(kinds)}
+        heads = np.array(
+            [(d.recipient, code[d.kind], d.information_units) for d in self._disclosures], dtype=np.int32
+        ).reshape(-1, 3)
+        items = (
+            np.concatenate([d.items for d in self._disclosures])
+            if self._disclosures
+            else np.zeros((0, 4), dtype=np.int32)
+        )
+        return {"agents": np.array([self.agents]), "kinds": np.array(kinds, dtype=str), "heads": heads, "items": items}
+
+    @classmethod
+    def from_arrays(cls, arrays: dict[str, np.ndarray]) -> InformationLedger:
+        ledger = cls(int(arrays["agents"][0]))
+        kinds = [str(k) for k in arrays["kinds"]]
+        offset = 0
+        for recipient, kind, count in arrays["heads"]:
+            rows = arrays["items"][offset : offset + count]
+            offset += int(count)
+            ledger._disclosures.append(Disclosure(int(recipient), kinds[int(kind)], rows))
+        return ledger

@@ -1,0 +1,153 @@
+"""One isolated, bounded run: a solver on an instance, in a child process.
+
+The solver gets a cooperative deadline; the harness also kills the child a
+little after it (``kill_after``) and caps its address space, so a solver that
+hangs, crashes or allocates without bound is recorded and the harness goes on.
+Every returned solution is checked by the independent validator here, in the
+parent, before anything is recorded.
+"""
+
+from __future__ import annotations
+
+import multiprocessing
+import os
+import resource
+import signal
+import time
+import traceback
+from dataclasses import dataclass, field
+from typing import Any
+
+from . import __version__
+from .interfaces import SolveContext, Solver
+from .ledger import InformationLedger
+from .model import Instance, costs
+from .validate import validate
+
+_context = multiprocessing.get_context("forkserver")
+_context.set_forkserver_preload(["harness.runner"])
+
+#: Statuses a run can end with.
+STATUSES = ("solved", "unsolved", "infeasible", "timeout", "invalid", "error", "out-of-memory")
+
+
+@dataclass
+class RunResult:
+    status: str
+    runtime_s: float
+    paths: list[list[tuple[int, int]]] | None = None
+    makespan: int | None = None
+    sum_of_costs: int | None = None
+    error: str = ""
+    violations: list[dict[str, Any]] = field(default_factory=list)
+    stats: dict[str, Any] = field(default_factory=dict)
+    ledger: InformationLedger | None = None
+    peak_memory_mb: float | None = None
+    harness_version: str = __version__
+
+
+def kill_after(time_limit: float) -> float:
+    """Seconds after start at which the harness kills a solver that ignores its deadline."""
+    return time_limit * 1.1 + 1.0
+
+
+def _child(conn: Any, solver_cls: type[Solver], params: dict[str, Any], instance: Instance,
+           time_limit: float, memory_limit_mb: int | None, seed: int) -> None:  # fmt: skip
+    if memory_limit_mb:
+        limit = memory_limit_mb * 1024 * 1024
+        resource.setrlimit(resource.RLIMIT_AS, (limit, limit))
+    ledger = InformationLedger(instance.agents)
+    started = time.perf_counter()
+    try:
+        solver = solver_cls(**params)
+        context = SolveContext(time.monotonic() + time_limit, time_limit, seed, ledger)
+        output = solver.solve(instance, context)
+        runtime = time.perf_counter() - started
+        message = ("ok", output.status, output.paths, output.message, context.stats, ledger.to_arrays(), runtime)
+    except MemoryError:
+        message = ("out-of-memory", f"MemoryError above the {memory_limit_mb} MB cap", time.perf_counter() - started)
+    except BaseException as error:  # the solver's bug, reported not raised
+        lines = traceback.format_exception(error)
+        message = ("error", f"{type(error).__name__}: {error}\n" + "".join(lines[-6:]), time.perf_counter() - started)
+    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    try:
+        conn.send((*message, peak))
+    except MemoryError:
+        conn.send(("out-of-memory", "MemoryError while reporting", time.perf_counter() - started, peak))
+    conn.close()
+
+
+def run_isolated(
+    solver_cls: type[Solver],
+    params: dict[str, Any],
+    instance: Instance,
+    time_limit: float,
+    memory_limit_mb: int | None = 4096,
+    seed: int = 0,
+) -> RunResult:
+    """Run ``solver_cls`` on ``instance`` in a child process and judge the outcome."""
+    receiver, sender = _context.Pipe(duplex=False)
+    process = _context.Process(
+        target=_child, args=(sender, solver_cls, params, instance, time_limit, memory_limit_mb, seed), daemon=True
+    )
+    wall_start = time.perf_counter()
+    process.start()
+    sender.close()
+    message = None
+    budget = kill_after(time_limit)
+    try:
+        if receiver.poll(budget):
+            try:
+                message = receiver.recv()
+            except (EOFError, OSError):
+                message = None
+        killed = message is None and process.is_alive()
+    finally:
+        if process.is_alive() and message is None:
+            process.kill()
+        process.join(5)
+        if process.is_alive():
+            process.kill()
+            process.join()
+        receiver.close()
+    wall = time.perf_counter() - wall_start
+    if message is None:
+        if killed:
+            return RunResult("timeout", wall, error=f"killed after {budget:.1f} s: the solver ignored its deadline")
+        code = process.exitcode
+        if code is not None and code < 0:
+            name = signal.Signals(-code).name
+            status = "out-of-memory" if -code == signal.SIGKILL else "error"
+            return RunResult(status, wall, error=f"solver process killed by {name}")
+        return RunResult("error", wall, error=f"solver process exited with code {code} without a result")
+    kind = message[0]
+    if kind != "ok":
+        _, text, runtime, peak = message
+        return RunResult(kind, runtime, error=text, peak_memory_mb=peak)
+    _, status, paths, note, stats, ledger_arrays, runtime, peak = message
+    ledger = InformationLedger.from_arrays(ledger_arrays)
+    result = RunResult(status, runtime, error=note, stats=stats, ledger=ledger, peak_memory_mb=peak)
+    if status != "solved":
+        return result
+    if paths is None:
+        result.status, result.error = "invalid", "solver reported solved but returned no paths"
+        return result
+    violations = validate(instance, paths, limit=10)
+    result.paths = paths
+    if violations:
+        result.status = "invalid"
+        result.violations = [v.as_dict() for v in violations]
+        result.error = "; ".join(str(v) for v in violations[:3])
+        return result
+    per_agent = costs(paths, instance.goals)
+    result.makespan, result.sum_of_costs = max(per_agent, default=0), sum(per_agent)
+    if runtime > time_limit:
+        result.status = "timeout"
+        result.error = f"solved in {runtime:.2f} s, beyond the {time_limit:g} s limit"
+    return result
+
+
+def limit_threads() -> None:
+    """Numerical libraries in children use one thread: runs are the unit of parallelism."""
+    for variable in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+        os.environ.setdefault(variable, "1")

@@ -1,0 +1,20 @@
+"""The shared search library: every solver plans through these functions.
+
+Cells are ``(row, col)`` at the edges of the API; inside the loops they are flat
+indices (``row * width + col``) so that the hot paths index plain lists.
+"""
+
+from __future__ import annotations
+
+from .astar import astar
+from .distance import distance_map, distance_table
+from .spacetime import DeadlineExceeded, ReservationTable, space_time_astar
+
+__all__ = [
+    "DeadlineExceeded",
+    "ReservationTable",
+    "astar",
+    "distance_map",
+    "distance_table",
+    "space_time_astar",
+]

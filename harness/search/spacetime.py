@@ -1,0 +1,176 @@
+"""Space-time A* with time-indexed obstacles, under stay-at-target.
+
+A ``ReservationTable`` holds everything one agent must avoid: vertex
+constraints ``(cell, t)``, edge constraints (moving ``a -> b`` between ``t``
+and ``t + 1``), forbidden time windows, and cells blocked for good from some
+time on (another agent resting at its goal). ``space_time_astar`` plans one
+agent around it; when ``park`` is set a goal counts as reached only when no
+later constraint occupies it, so the agent can stay there for good.
+"""
+
+from __future__ import annotations
+
+import heapq
+import time
+from typing import Sequence
+
+from ..model import Cell, GridMap
+from .distance import distance_table
+
+INFINITY = 1 << 60
+
+
+class DeadlineExceeded(Exception):
+    """The cooperative deadline handed to a search passed before it finished."""
+
+
+class ReservationTable:
+    """Time-indexed obstacles for one agent's search."""
+
+    def __init__(self, grid: GridMap) -> None:
+        self.grid = grid
+        self._cells = grid.height * grid.width
+        self._vertex: set[int] = set()  # t * cells + cell
+        self._edge: set[int] = set()  # (t * cells + a) * cells + b
+        self._forever: dict[int, int] = {}  # cell -> first t of a block that never ends
+        self._last: dict[int, int] = {}  # cell -> last finite blocked t
+        #: The last timestep any time-bounded constraint mentions.
+        self.horizon = 0
+
+    def block_vertex(self, cell: Cell, t: int) -> None:
+        index = cell[0] * self.grid.width + cell[1]
+        self._vertex.add(t * self._cells + index)
+        if t > self._last.get(index, -1):
+            self._last[index] = t
+        if t > self.horizon:
+            self.horizon = t
+
+    def block_window(self, cell: Cell, first: int, last: int) -> None:
+        """Forbid ``cell`` at every timestep of ``first..last`` (inclusive)."""
+        for t in range(first, last + 1):
+            self.block_vertex(cell, t)
+
+    def block_edge(self, a: Cell, b: Cell, t: int) -> None:
+        """Forbid moving from ``a`` at ``t`` to ``b`` at ``t + 1``."""
+        width, cells = self.grid.width, self._cells
+        self._edge.add((t * cells + a[0] * width + a[1]) * cells + b[0] * width + b[1])
+        if t + 1 > self.horizon:
+            self.horizon = t + 1
+
+    def block_from(self, cell: Cell, t: int) -> None:
+        """Block ``cell`` from ``t`` on, for good (an agent resting at its goal)."""
+        index = cell[0] * self.grid.width + cell[1]
+        if t < self._forever.get(index, INFINITY):
+            self._forever[index] = t
+        if t > self.horizon:
+            self.horizon = t
+
+    def reserve_path(self, path: Sequence[Cell], start_time: int = 0, rest: bool = True) -> None:
+        """Make another agent's path an obstacle: its cells, its swaps, and its
+        final cell for good when ``rest`` (stay-at-target)."""
+        last = len(path) - 1
+        for step, cell in enumerate(path):
+            t = start_time + step
+            if step < last or not rest:
+                self.block_vertex(cell, t)
+            if step:
+                self.block_edge(cell, path[step - 1], t - 1)
+        if rest:
+            self.block_from(path[-1], start_time + last)
+
+    def is_free(self, cell: Cell, t: int) -> bool:
+        index = cell[0] * self.grid.width + cell[1]
+        return t * self._cells + index not in self._vertex and t < self._forever.get(index, INFINITY)
+
+    def can_move(self, a: Cell, b: Cell, t: int) -> bool:
+        width, cells = self.grid.width, self._cells
+        key = (t * cells + a[0] * width + a[1]) * cells + b[0] * width + b[1]
+        return key not in self._edge and self.is_free(b, t + 1)
+
+    def last_blocked(self, cell: Cell) -> int:
+        """The last timestep ``cell`` is blocked; ``INFINITY`` if it never frees, -1 if never blocked."""
+        index = cell[0] * self.grid.width + cell[1]
+        if index in self._forever:
+            return INFINITY
+        return self._last.get(index, -1)
+
+
+def space_time_astar(
+    grid: GridMap,
+    start: Cell,
+    goal: Cell,
+    reservations: ReservationTable | None = None,
+    *,
+    start_time: int = 0,
+    park: bool = True,
+    max_time: int | None = None,
+    deadline: float | None = None,
+) -> list[Cell] | None:
+    """A shortest path (fewest timesteps) from ``start`` at ``start_time`` to ``goal``.
+
+    ``path[k]`` is the cell at time ``start_time + k``. With ``park`` the path
+    ends at the first time from which the agent can stay at ``goal`` for good.
+    ``None`` when no such path exists (the search is complete: after the last
+    time-bounded constraint the problem is static, so states are merged).
+    ``deadline`` is a ``time.monotonic()`` value; passing it raises
+    ``DeadlineExceeded``.
+    """
+    table = reservations or ReservationTable(grid)
+    width, cells = grid.width, grid.height * grid.width
+    if not grid.is_free(start) or not grid.is_free(goal):
+        return None
+    source, target = start[0] * width + start[1], goal[0] * width + goal[1]
+    h = distance_table(grid, goal)
+    if h[source] < 0:
+        return None
+    earliest_rest = start_time
+    if park:
+        earliest_rest = max(start_time, table.last_blocked(goal) + 1)
+        if earliest_rest >= INFINITY:
+            return None
+    vertex, edge, forever = table._vertex, table._edge, table._forever
+    neighbors = grid.neighbors
+    settle = table.horizon + 1  # from here on every timestep looks the same
+    limit = max_time if max_time is not None else settle + cells + 1
+    parent: dict[int, int] = {}
+    closed: set[int] = set()
+    first_f = max(h[source], earliest_rest - start_time)
+    heap = [(start_time + first_f, -start_time, source, -1)]
+    expansions = 0
+    while heap:
+        _, neg_t, here, came_from = heapq.heappop(heap)
+        t = -neg_t
+        key = (t if t < settle else settle) * cells + here
+        if key in closed:
+            continue
+        closed.add(key)
+        parent[t * cells + here] = came_from
+        if here == target and t >= earliest_rest:
+            path = []
+            state = t * cells + here
+            while state >= 0:
+                path.append(divmod(state % cells, width))
+                state = parent[state]
+            path.reverse()
+            return path
+        expansions += 1
+        if deadline is not None and not expansions & 1023 and time.monotonic() > deadline:
+            raise DeadlineExceeded
+        nt = t + 1
+        if nt > limit:
+            continue
+        base = nt * cells
+        edge_base = t * cells
+        state = t * cells + here
+        for there in (here, *neighbors[here]):
+            if base + there in vertex or nt >= forever.get(there, INFINITY):
+                continue
+            if there != here and (edge_base + here) * cells + there in edge:
+                continue
+            if ((nt if nt < settle else settle) * cells + there) in closed:
+                continue
+            g_left = h[there]
+            if earliest_rest - nt > g_left:
+                g_left = earliest_rest - nt
+            heapq.heappush(heap, (nt + g_left, -nt, there, state))
+    return None
