@@ -53,6 +53,8 @@ def read_map(path: str | Path, name: str | None = None) -> GridMap:
     """Parse a ``.map`` file; ``.`` and ``G`` are free, ``@ O T S W`` blocked."""
     path = Path(path)
     lines = _lines(path)
+    while lines and not lines[-1]:
+        lines.pop()
     if not lines or lines[0].split() != ["type", "octile"]:
         found = lines[0] if lines else ""
         raise HarnessError(f"{path}:1: expected 'type octile', found {found!r}")

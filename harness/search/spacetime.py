@@ -153,9 +153,9 @@ def space_time_astar(
                 state = parent[state]
             path.reverse()
             return path
-        expansions += 1
-        if deadline is not None and not expansions & 1023 and time.monotonic() > deadline:
+        if deadline is not None and not expansions & 255 and time.monotonic() > deadline:
             raise DeadlineExceeded
+        expansions += 1
         nt = t + 1
         if nt > limit:
             continue

@@ -1,0 +1,204 @@
+"""MovingAI parsing and fetching, against the mirror and hand-made files."""
+
+from __future__ import annotations
+
+import hashlib
+import io
+import json
+import shutil
+import zipfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from harness import plugins
+from harness.errors import HarnessError
+from harness.fetch import safe_extract
+from harness.instances import generate, largest_component
+from harness.model import Provenance
+from harness.movingai import read_map, read_scen
+
+# Free cells of each mirror map, as its README states them.
+FREE_CELLS = {
+    "random-32-32-20": 819,
+    "random-64-64-20": 3270,
+    "den312d": 2445,
+    "warehouse-10-20-10-2-1": 5699,
+    "room-32-32-4": 682,
+    "empty-16-16": 256,
+}
+
+
+@pytest.mark.parametrize("name", sorted(FREE_CELLS))
+def test_mirror_maps_parse_with_the_published_free_cells(movingai, name: str) -> None:  # type: ignore[no-untyped-def]
+    assert movingai.load_map(name).free_cells == FREE_CELLS[name]
+
+
+def test_scenario_is_first_n_rows_with_x_as_column(movingai, mirror: Path) -> None:  # type: ignore[no-untyped-def]
+    inst = movingai.scenario("random-32-32-20", "random", 1, 10)
+    lines = (mirror / "scen-random" / "random-32-32-20-random-1.scen").read_text().splitlines()
+    fields = lines[1].split("\t")
+    x, y, gx, gy = (int(v) for v in fields[4:8])
+    assert inst.starts[0] == (y, x) and inst.goals[0] == (gy, gx)
+    assert inst.agents == 10 and inst.provenance.scen == 1
+    assert len(read_scen(mirror / "scen-random" / "random-32-32-20-random-1.scen")) == len(lines) - 1
+
+
+def test_agents_beyond_the_rows_is_an_error(movingai) -> None:  # type: ignore[no-untyped-def]
+    with pytest.raises(HarnessError, match=r"random-32-32-20-random-1\.scen: has \d+ rows, cannot make an instance with 100000 agents"):
+        movingai.scenario("random-32-32-20", "random", 1, 100000)
+
+
+def test_unknown_map_and_missing_scenario(movingai) -> None:  # type: ignore[no-untyped-def]
+    with pytest.raises(HarnessError, match="unknown map 'nowhere' in dataset movingai"):
+        movingai.load_map("nowhere")
+    assert movingai.scenarios("den312d", "random") == []
+    with pytest.raises(HarnessError, match="map den312d has no random scenario 1 .available: none"):
+        movingai.scenario("den312d", "random", 1, 5)
+
+
+def test_crlf_trailing_spaces_and_every_blocked_character(tmp_path: Path) -> None:
+    path = tmp_path / "odd.map"
+    path.write_bytes(b"type octile\r\nheight 2 \r\nwidth 7\r\nmap\r\n.G@OTSW  \r\n.......\r\n\r\n")
+    g = read_map(path)
+    assert g.free.tolist() == [[True, True, False, False, False, False, False], [True] * 7]
+    scen = tmp_path / "odd.scen"
+    scen.write_bytes(b"version 1\r\n0\todd.map\t7\t2\t0\t0\t6\t1\t6.0  \r\n")
+    (row,) = read_scen(scen)
+    assert (row.start_x, row.goal_x, row.goal_y, row.optimal_length) == (0, 6, 1, 6.0)
+
+
+@pytest.mark.parametrize(
+    "text, message",
+    [
+        ("type octile\nheight 2\nwidth 3\nmap\n...\n..\n", r"bad\.map:6: row has 2 cells, the header says width 3"),
+        ("type octile\nheight 2\nwidth 3\nmap\n...\n.x.\n", r"bad\.map:6: unknown map character 'x'"),
+        ("type octile\nheight two\nwidth 3\nmap\n", r"bad\.map:2: height 'two' is not an integer"),
+        ("type hex\n", r"bad\.map:1: expected 'type octile'"),
+        ("type octile\nheight 3\nwidth 3\nmap\n...\n", r"bad\.map: has 1 map rows, the header says height 3"),
+        ("type octile\nheight 1\nwidth 3\nmap\n...\n...\n", r"bad\.map:6: more map rows than the header's height 1"),
+    ],
+)
+def test_malformed_map_names_file_and_line(tmp_path: Path, text: str, message: str) -> None:
+    path = tmp_path / "bad.map"
+    path.write_text(text)
+    with pytest.raises(HarnessError, match=message):
+        read_map(path)
+
+
+@pytest.mark.parametrize(
+    "text, message",
+    [
+        ("version 2\n", r"bad\.scen:1: expected 'version 1'"),
+        ("version 1\n0\tm.map\t3\t3\t0\t0\t1\n", r"bad\.scen:2: expected 9 tab-separated fields, found 7"),
+        ("version 1\n0\tm.map\t3\t3\tx\t0\t1\t1\t1\n", r"bad\.scen:2: field start_x = 'x' is not a valid value"),
+    ],
+)
+def test_malformed_scen_names_file_and_line(tmp_path: Path, text: str, message: str) -> None:
+    path = tmp_path / "bad.scen"
+    path.write_text(text)
+    with pytest.raises(HarnessError, match=message):
+        read_scen(path)
+
+
+def test_generated_instances_are_reproducible_distinct_and_connected(movingai) -> None:  # type: ignore[no-untyped-def]
+    g = movingai.load_map("den312d")
+    region = set(largest_component(g))
+    first = generate(g, 64, 3, Provenance("movingai", "den312d", 64, seed=3))
+    again = generate(g, 64, 3, Provenance("movingai", "den312d", 64, seed=3))
+    other = generate(g, 64, 4, Provenance("movingai", "den312d", 64, seed=4))
+    assert (first.starts, first.goals) == (again.starts, again.goals)
+    assert first.starts != other.starts
+    assert len(set(first.starts)) == 64 and len(set(first.goals)) == 64
+    assert set(first.starts) | set(first.goals) <= region
+    assert all(s != g_ for s, g_ in zip(first.starts, first.goals))
+    smaller = generate(g, 8, 3, Provenance("movingai", "den312d", 8, seed=3))
+    assert smaller.starts == first.starts[:8]  # nested, like scenario files
+
+
+def test_builtin_dataset_needs_no_download() -> None:
+    builtin = plugins.get_dataset("builtin")()
+    assert "lab-6x6" in builtin.maps()
+    lab = builtin.load_map("lab-6x6")
+    assert (lab.height, lab.width, lab.free_cells) == (6, 6, 36)
+    inst = builtin.generated("lab-6x6", 5, 0)
+    assert inst.agents == 5
+
+
+# --- fetching -----------------------------------------------------------------
+
+
+def test_fetch_from_a_directory_records_checksums(data_dir: Path, mirror: Path) -> None:
+    dataset = plugins.get_dataset("movingai")(notify=lambda line: None)
+    summary = dataset.fetch(str(mirror))
+    assert summary.startswith("movingai: 6 maps, 25 scenario files")
+    record = json.loads((data_dir / "movingai" / "fetched.json").read_text())
+    published = dict(line.split()[::-1] for line in (mirror / "SHA256SUMS").read_text().splitlines())
+    for name, digest in record["sha256"].items():
+        assert digest == published[name] == hashlib.sha256((mirror / name).read_bytes()).hexdigest()
+    assert "mapf-scen-even.zip" not in record["sha256"]  # optional, and absent from the mirror
+
+
+def test_fetch_from_a_file_url(data_dir: Path, mirror: Path) -> None:
+    dataset = plugins.get_dataset("movingai")(notify=lambda line: None)
+    dataset.fetch(mirror.as_uri())
+    assert dataset.load_map("empty-16-16").free_cells == 256
+
+
+def _source_with(tmp_path: Path, mirror: Path, scen_zip: bytes) -> Path:
+    source = tmp_path / "source"
+    source.mkdir()
+    shutil.copy(mirror / "mapf-map.zip", source / "mapf-map.zip")
+    (source / "mapf-scen-random.zip").write_bytes(scen_zip)
+    return source
+
+
+def _zip(members: dict[str, bytes]) -> bytes:
+    buffer = io.BytesIO()
+    with zipfile.ZipFile(buffer, "w") as bundle:
+        for name, data in members.items():
+            bundle.writestr(name, data)
+    return buffer.getvalue()
+
+
+def test_path_escaping_archive_is_refused_and_nothing_escapes(tmp_path: Path, data_dir: Path, mirror: Path) -> None:
+    source = _source_with(tmp_path, mirror, _zip({"scen-random/ok.scen": b"version 1\n", "../../evil.txt": b"x"}))
+    dataset = plugins.get_dataset("movingai")(notify=lambda line: None)
+    with pytest.raises(HarnessError, match=r"mapf-scen-random\.zip.*: member '\.\./\.\./evil\.txt' would escape"):
+        dataset.fetch(str(source))
+    assert not list(tmp_path.rglob("evil.txt"))
+
+
+def test_absolute_member_is_refused(tmp_path: Path) -> None:
+    archive = tmp_path / "a.zip"
+    archive.write_bytes(_zip({"/etc/evil": b"x"}))
+    with pytest.raises(HarnessError, match="would escape"):
+        safe_extract(archive, tmp_path / "out")
+
+
+def test_corrupted_archive_is_refused_and_keeps_the_old_data(tmp_path: Path, data_dir: Path, mirror: Path) -> None:
+    dataset = plugins.get_dataset("movingai")(notify=lambda line: None)
+    dataset.fetch(str(mirror))
+    good = np.array(dataset.load_map("den312d").free)
+    source = _source_with(tmp_path, mirror, (mirror / "mapf-scen-random.zip").read_bytes()[:5000])
+    with pytest.raises(HarnessError, match=r"mapf-scen-random\.zip.*: corrupted archive"):
+        dataset.fetch(str(source))
+    again = plugins.get_dataset("movingai")(notify=lambda line: None)
+    assert np.array_equal(again.load_map("den312d").free, good)
+    assert again.scenarios("random-32-32-20", "random") == [1, 2, 3, 4, 5]
+
+
+def test_checksum_mismatch_is_refused(tmp_path: Path, data_dir: Path, mirror: Path) -> None:
+    source = _source_with(tmp_path, mirror, (mirror / "mapf-scen-random.zip").read_bytes())
+    (source / "SHA256SUMS").write_text("0" * 64 + "  mapf-scen-random.zip\n")
+    dataset = plugins.get_dataset("movingai")(notify=lambda line: None)
+    with pytest.raises(HarnessError, match="checksum mismatch"):
+        dataset.fetch(str(source))
+
+
+def test_missing_required_archive(tmp_path: Path, data_dir: Path) -> None:
+    (tmp_path / "empty").mkdir()
+    dataset = plugins.get_dataset("movingai")(notify=lambda line: None)
+    with pytest.raises(HarnessError, match=r"mapf-map\.zip: not found at the source"):
+        dataset.fetch(str(tmp_path / "empty"))

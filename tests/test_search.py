@@ -1,0 +1,181 @@
+"""The search library against independent implementations written here."""
+
+from __future__ import annotations
+
+import random
+from collections import deque
+
+import numpy as np
+import pytest
+from helpers import grid
+
+from harness.model import GridMap
+from harness.search import ReservationTable, astar, distance_map, space_time_astar
+
+MAPS = ["random-32-32-20", "den312d", "warehouse-10-20-10-2-1", "random-64-64-20"]
+
+
+def bfs(g: GridMap, goal: tuple[int, int]) -> dict[tuple[int, int], int]:
+    seen = {goal: 0}
+    queue = deque([goal])
+    while queue:
+        r, c = queue.popleft()
+        for nr, nc in ((r - 1, c), (r + 1, c), (r, c - 1), (r, c + 1)):
+            if g.is_free((nr, nc)) and (nr, nc) not in seen:
+                seen[(nr, nc)] = seen[(r, c)] + 1
+                queue.append((nr, nc))
+    return seen
+
+
+@pytest.mark.parametrize("name", MAPS)
+def test_distance_map_matches_plain_bfs(movingai, name: str) -> None:  # type: ignore[no-untyped-def]
+    g = movingai.load_map(name)
+    rng = random.Random(name)
+    free = [tuple(map(int, rc)) for rc in np.argwhere(g.free)]
+    for goal in rng.sample(free, 3):
+        expected = bfs(g, goal)
+        got = distance_map(g, goal)
+        for cell in rng.sample(free, 200):
+            assert got[cell] == expected.get(cell, -1)
+        assert (got >= 0).sum() == len(expected)
+
+
+@pytest.mark.parametrize("name", MAPS[:2])
+def test_astar_is_shortest(movingai, name: str) -> None:  # type: ignore[no-untyped-def]
+    g = movingai.load_map(name)
+    rng = random.Random(1)
+    free = [tuple(map(int, rc)) for rc in np.argwhere(g.free)]
+    for _ in range(20):
+        start, goal = rng.sample(free, 2)
+        path = astar(g, start, goal)
+        truth = bfs(g, goal).get(start)
+        if truth is None:
+            assert path is None
+            continue
+        assert path is not None and path[0] == start and path[-1] == goal
+        assert len(path) - 1 == truth
+        assert all(g.adjacent(a, b) for a, b in zip(path, path[1:]))
+
+
+def test_astar_avoids_blocked_cells() -> None:
+    g = grid("...", "...", "...")
+    path = astar(g, (0, 0), (2, 2), blocked=[(1, 1), (0, 1)])
+    assert path == [(0, 0), (1, 0), (2, 0), (2, 1), (2, 2)]
+    assert astar(g, (0, 0), (2, 2), blocked=[(1, 0), (0, 1)]) is None
+
+
+def reference_arrival(g, start, goal, vertex, edges, forever, park, horizon):  # type: ignore[no-untyped-def]
+    """Breadth-first over timesteps: the first t the agent can be (and, with park, stay) at goal."""
+
+    def blocked(cell, t):  # type: ignore[no-untyped-def]
+        return (cell, t) in vertex or (cell in forever and t >= forever[cell])
+
+    def stays(t):  # type: ignore[no-untyped-def]
+        return not any(blocked(goal, u) for u in range(t, horizon + 2))
+
+    reach = {start}
+    for t in range(horizon + 1):
+        if goal in reach and (not park or stays(t)):
+            return t
+        nxt = set()
+        for cell in reach:
+            r, c = cell
+            for n in ((r, c), (r - 1, c), (r + 1, c), (r, c - 1), (r, c + 1)):
+                if g.is_free(n) and not blocked(n, t + 1) and (cell, n, t) not in edges:
+                    nxt.add(n)
+        reach = nxt
+    return None
+
+
+@pytest.mark.parametrize("seed", range(60))
+def test_space_time_astar_matches_breadth_first_reference(seed: int) -> None:
+    rng = random.Random(seed)
+    rows = ["".join("." if rng.random() > 0.2 else "@" for _ in range(6)) for _ in range(5)]
+    g = grid(*rows)
+    free = [tuple(map(int, rc)) for rc in np.argwhere(g.free)]
+    if len(free) < 2:
+        return
+    start, goal = rng.sample(free, 2)
+    table = ReservationTable(g)
+    vertex, edges, forever = set(), set(), {}
+    for _ in range(rng.randint(0, 25)):
+        cell, t = rng.choice(free), rng.randint(1, 12)
+        if cell == start and t == 0:
+            continue
+        vertex.add((cell, t))
+        table.block_vertex(cell, t)
+    for _ in range(rng.randint(0, 10)):
+        a = rng.choice(free)
+        near = [n for n in free if g.adjacent(a, n)]
+        if near:
+            b, t = rng.choice(near), rng.randint(0, 12)
+            edges.add((a, b, t))
+            table.block_edge(a, b, t)
+    if rng.random() < 0.3:
+        cell, t = rng.choice(free), rng.randint(3, 12)
+        forever[cell] = t
+        table.block_from(cell, t)
+    park = rng.random() < 0.7
+    path = space_time_astar(g, start, goal, table, park=park)
+    expected = reference_arrival(g, start, goal, vertex, edges, forever, park, horizon=60)
+    if expected is None:
+        assert path is None
+        return
+    assert path is not None, f"reference reaches the goal at t={expected}"
+    assert len(path) - 1 == expected
+    assert path[0] == start and path[-1] == goal
+    for t, (a, b) in enumerate(zip(path, path[1:])):
+        assert a == b or g.adjacent(a, b)
+        assert (b, t + 1) not in vertex and (a, b, t) not in edges
+        assert not (b in forever and t + 1 >= forever[b])
+
+
+def test_park_waits_until_the_goal_is_free_for_good() -> None:
+    g = grid(".....")
+    table = ReservationTable(g)
+    table.block_vertex((0, 2), 6)  # someone passes through the goal at t=6
+    path = space_time_astar(g, (0, 0), (0, 2), table)
+    assert path is not None and len(path) - 1 == 7
+    # Without parking the goal is merely visited.
+    assert len(space_time_astar(g, (0, 0), (0, 2), table, park=False)) - 1 == 2  # type: ignore[arg-type]
+
+
+def test_goal_blocked_forever_is_unreachable() -> None:
+    g = grid("....")
+    table = ReservationTable(g)
+    table.block_from((0, 3), 5)
+    assert space_time_astar(g, (0, 0), (0, 3), table) is None
+
+
+def test_reserved_path_blocks_swaps_and_resting_cell() -> None:
+    g = grid("...", "...")
+    table = ReservationTable(g)
+    table.reserve_path([(0, 2), (0, 1), (0, 0)])  # another agent walks left and stays at (0,0)
+    assert not table.can_move((0, 0), (0, 1), 0)  # would swap with it
+    assert not table.is_free((0, 0), 100)
+    assert space_time_astar(g, (0, 1), (1, 2), table) == [(0, 1), (1, 1), (1, 2)]
+    # With the middle of the bottom row blocked there is no escape: (0,0) is taken for good.
+    assert space_time_astar(grid("...", ".@."), (0, 1), (1, 2), _reserved(grid("...", ".@."))) is None
+
+
+def _reserved(g: GridMap) -> ReservationTable:
+    table = ReservationTable(g)
+    table.reserve_path([(0, 2), (0, 1), (0, 0)])
+    return table
+
+
+def test_unreachable_goal_returns_none_fast() -> None:
+    g = grid("..@..")
+    assert space_time_astar(g, (0, 0), (0, 4)) is None
+    assert astar(g, (0, 0), (0, 4)) is None
+
+
+def test_deadline_raises() -> None:
+    from harness.search import DeadlineExceeded
+
+    g = grid(*["." * 30] * 30)
+    table = ReservationTable(g)
+    for t in range(1, 400):
+        table.block_vertex((29, 29), t)
+    with pytest.raises(DeadlineExceeded):
+        space_time_astar(g, (0, 0), (29, 29), table, deadline=0.0)
