@@ -98,9 +98,11 @@ def fetch_checksums(base: str) -> dict[str, str]:
         return sums
 
 
-def safe_extract(archive: Path, destination: Path) -> list[str]:
+def safe_extract(archive: Path, destination: Path, label: str | None = None) -> list[str]:
     """Unpack a zip into ``destination``; refuse members that would land outside
-    it (absolute paths, ``..``, symbolic links) and corrupted archives."""
+    it (absolute paths, ``..``, symbolic links) and corrupted archives.
+    Errors name the archive as ``label`` (its URL) when given."""
+    shown = label or str(archive)
     try:
         with zipfile.ZipFile(archive) as bundle:
             members = bundle.infolist()
@@ -110,14 +112,14 @@ def safe_extract(archive: Path, destination: Path) -> list[str]:
                 pure = PurePosixPath(name.replace("\\", "/"))
                 mode = member.external_attr >> 16
                 if pure.is_absolute() or ".." in pure.parts or (len(name) > 1 and name[1] == ":"):
-                    raise HarnessError(f"{archive}: member {name!r} would escape the data directory; refusing")
+                    raise HarnessError(f"{shown}: member {name!r} would escape the data directory; refusing")
                 if stat.S_ISLNK(mode):
-                    raise HarnessError(f"{archive}: member {name!r} is a symbolic link; refusing")
+                    raise HarnessError(f"{shown}: member {name!r} is a symbolic link; refusing")
                 if not (root / pure).resolve().is_relative_to(root):
-                    raise HarnessError(f"{archive}: member {name!r} would escape the data directory; refusing")
+                    raise HarnessError(f"{shown}: member {name!r} would escape the data directory; refusing")
             bad = bundle.testzip()
             if bad is not None:
-                raise HarnessError(f"{archive}: corrupted archive (bad CRC in {bad!r})")
+                raise HarnessError(f"{shown}: corrupted archive (bad CRC in {bad!r})")
             staging = Path(tempfile.mkdtemp(dir=destination.parent, prefix=".unpack-"))
             try:
                 bundle.extractall(staging)
@@ -129,9 +131,9 @@ def safe_extract(archive: Path, destination: Path) -> list[str]:
                     shutil.rmtree(staging)
             return [m.filename for m in members if not m.is_dir()]
     except zipfile.BadZipFile as error:
-        raise HarnessError(f"{archive}: corrupted archive ({error})") from None
+        raise HarnessError(f"{shown}: corrupted archive ({error})") from None
     except (zipfile.LargeZipFile, EOFError, ValueError) as error:
-        raise HarnessError(f"{archive}: corrupted archive ({error})") from None
+        raise HarnessError(f"{shown}: corrupted archive ({error})") from None
 
 
 def fetch_archives(
@@ -164,7 +166,7 @@ def fetch_archives(
             if expected is not None and expected != digest:
                 raise HarnessError(f"{base}{file_name}: checksum mismatch (expected {expected}, got {digest})")
             # What was unpacked before stays until the new archive unpacked cleanly.
-            safe_extract(incoming, cache / Path(file_name).stem)
+            safe_extract(incoming, cache / Path(file_name).stem, base + file_name)
             os.replace(incoming, target)
         finally:
             if incoming.exists():

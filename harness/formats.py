@@ -14,7 +14,7 @@ from .errors import HarnessError
 from .model import Instance, Path as AgentPath, costs, position
 
 _STEP = re.compile(r"^\s*(\d+)\s*:(.*)$")
-_CELL = re.compile(r"\(\s*(-?\d+)\s*,\s*(-?\d+)\s*\)\s*,?")
+_CELL = re.compile(r"\(\s*(-?\d+)\s*,\s*(-?\d+)\s*\)\s*(?:,\s*|$)")
 
 
 def read_visualizer(path: str | Path) -> list[list[tuple[int, int]]]:
@@ -38,7 +38,7 @@ def read_visualizer(path: str | Path) -> list[list[tuple[int, int]]]:
         cells = []
         position_in_line = 0
         for cell in _CELL.finditer(rest):
-            if cell.start() != position_in_line or not cell:
+            if cell.start() != position_in_line:
                 break
             cells.append((int(cell[2]), int(cell[1])))
             position_in_line = cell.end()

@@ -37,6 +37,9 @@ def cli() -> None:
 
 
 def _build() -> click.Group:
+    """Attach the built-in commands, then every plugin's (once)."""
+    if cli.commands:
+        return cli
     from . import datasets, plugins_command, run, validate
 
     for module in (run, plugins_command, datasets, validate):
@@ -47,6 +50,10 @@ def _build() -> click.Group:
         click.secho(f"Error: {error}", fg="red", err=True)
         sys.exit(2)
     return cli
+
+
+def build() -> click.Group:
+    return _build()
 
 
 def main() -> None:
