@@ -3,7 +3,7 @@ own test suite (built-in plugins run the same kit).
 
 With the pytest plugin this package ships (entry point ``pytest11``)::
 
-    @pytest.mark.harness_solver(MySolver)
+    @pytest.mark.harness_kit(solver=MySolver)
     def test_conformance(harness_check):
         harness_check()
 
@@ -51,7 +51,7 @@ def instance(g: GridMap, starts: list[tuple[int, int]], goals: list[tuple[int, i
 
 
 OPEN = grid("kit-open-5x5", ".....", ".....", ".....", ".....", ".....")
-BAY = grid("kit-bay", "@@@.@@@", ".......")
+BAY = grid("kit-bay", "@@@@@.@", ".......")
 MAZE = grid("kit-maze", "......", ".@@.@.", ".@....", "...@@.", ".@....", "...@..")
 WALLED = grid("kit-walled", "..@..", "..@..", "..@..")
 DENSE = grid("kit-dense", *["." * 8] * 8)
@@ -173,8 +173,8 @@ def meter_checks(meter_cls: type[Meter]) -> list[Check]:
 def executor_checks(executor_cls: type[Executor], options: dict[str, Any] | None = None) -> list[Check]:
     """Every check an executor plugin must pass (run it against a simulator or dry run)."""
     inst = SMALL["bay-swap"]
-    plan = [[(1, 0), (1, 1), (1, 2), (1, 3), (0, 3), (0, 3), (1, 3), (1, 4), (1, 5), (1, 6)],
-            [(1, 6), (1, 5), (1, 4), (1, 4), (1, 3), (1, 2), (1, 1), (1, 0)]]  # fmt: skip
+    plan = [[(1, 0), (1, 1), (1, 2), (1, 3), (1, 4), (1, 5), (1, 6)],
+            [(1, 6), (1, 5), (0, 5), (0, 5), (0, 5), (0, 5), (1, 5), (1, 4), (1, 3), (1, 2), (1, 1), (1, 0)]]  # fmt: skip
 
     def executes_a_valid_plan() -> None:
         assert not validate(inst, plan), "kit plan must be valid"
@@ -187,7 +187,7 @@ def executor_checks(executor_cls: type[Executor], options: dict[str, Any] | None
         if report.trace[0] != list(inst.starts) or report.trace[-1] != list(inst.goals):
             raise ConformanceError(f"{executor_cls.name}: trace does not run from the starts to the goals")
         if report.steps != max(len(p) for p in plan) - 1:
-            raise ConformanceError(f"{executor_cls.name}: executed {report.steps} steps, the plan has {len(plan[0]) - 1}")
+            raise ConformanceError(f"{executor_cls.name}: executed {report.steps} steps, the plan has 11")
 
     def refuses_a_collision() -> None:
         swap = [[(1, 2), (1, 3)], [(1, 3), (1, 2)]]

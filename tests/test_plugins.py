@@ -1,0 +1,207 @@
+"""The plugin system: every hook, the registries' refusals, loading rules."""
+
+from __future__ import annotations
+
+import inspect
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+from types import SimpleNamespace
+
+import click
+import misbehaving
+import pytest
+from click.testing import CliRunner
+
+from harness import Dataset, Meter, hookimpl, hookspecs, plugins
+from harness.cli import build
+from harness.errors import HarnessError
+from harness.store import ResultStore
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+@pytest.fixture
+def registered():  # type: ignore[no-untyped-def]
+    names: list[str] = []
+
+    def add(plugin: object, name: str) -> None:
+        plugins.register_plugin(plugin, name)
+        names.append(name)
+
+    yield add
+    for name in names:
+        plugins.unregister_plugin(name)
+
+
+def test_register_solvers(registered, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    registered(misbehaving, "misbehaving")
+    assert plugins.get_solver("chaos") is misbehaving.Chaos
+    result = CliRunner().invoke(build(), ["run", "--solver", "chaos", "--dataset", "builtin", "--agents", "5",
+                                          "--out", str(tmp_path / "r.db"), "--json"])  # fmt: skip
+    assert json.loads(result.stdout)["status"] == "solved"
+
+
+class CountingMeter(Meter):
+    name = "moves"
+
+    def measure(self, instance, paths, ledger):  # type: ignore[no-untyped-def]
+        return {"moves": None if paths is None else sum(a != b for p in paths for a, b in zip(p, p[1:]))}
+
+
+def test_register_meters(registered, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    registered(SimpleNamespace(register_meters=hookimpl(lambda register: register(CountingMeter))), "moves")
+    assert set(plugins.meters()) == {"ledger", "moves"}
+    result = CliRunner().invoke(build(), ["run", "--solver", "pp", "--dataset", "builtin", "--map", "corridor-9x3",
+                                          "--agents", "2", "--out", str(tmp_path / "r.db")])  # fmt: skip
+    assert result.exit_code == 0
+    with ResultStore(tmp_path / "r.db") as store:
+        (row,) = store.runs()
+    from harness.store import unpack_paths
+
+    paths = unpack_paths(row["solution"])
+    assert json.loads(row["metrics"])["moves"] == sum(a != b for p in paths for a, b in zip(p, p[1:]))
+
+
+def test_register_executors() -> None:
+    executor = plugins.get_executor("dry-run")
+    assert executor.name == "dry-run"
+    with pytest.raises(HarnessError, match=r"unknown executor 'robots' \(available: dry-run\)"):
+        plugins.get_executor("robots")
+
+
+class TinyDataset(Dataset):
+    name = "tiny"
+    default_map = "strip"
+    default_agents = "2"
+
+    def maps(self):  # type: ignore[no-untyped-def]
+        return ["strip"]
+
+    def load_map(self, name):  # type: ignore[no-untyped-def]
+        from helpers import grid
+
+        if name != "strip":
+            raise HarnessError(f"unknown map {name!r}")
+        return grid("....", "....", "....", name="strip")
+
+    def scenarios(self, map_name, scen_type):  # type: ignore[no-untyped-def]
+        return []
+
+    def scenario(self, map_name, scen_type, number, agents):  # type: ignore[no-untyped-def]
+        raise HarnessError("no scenarios")
+
+
+def test_register_datasets(registered, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    registered(SimpleNamespace(register_datasets=hookimpl(lambda register: register(TinyDataset))), "tiny")
+    result = CliRunner().invoke(build(), ["run", "--solver", "pp", "--dataset", "tiny", "--instances", "3",
+                                          "--out", str(tmp_path / "r.db"), "--json"])  # fmt: skip
+    runs = [json.loads(line) for line in result.stdout.splitlines()]
+    assert [(r["map"], r["seed"], r["status"]) for r in runs] == [("strip", s, "solved") for s in (0, 1, 2)]
+
+
+def test_register_commands(registered) -> None:  # type: ignore[no-untyped-def]
+    def register_commands(cli: click.Group) -> None:
+        @cli.command("hello")
+        def hello() -> None:
+            click.echo("hello from a plugin")
+
+    registered(SimpleNamespace(register_commands=hookimpl(register_commands)), "hello")
+    group = click.Group()
+    plugins.add_commands(group)
+    assert CliRunner().invoke(group, ["hello"]).stdout == "hello from a plugin\n"
+
+
+def test_duplicate_and_missing_names_are_refused(registered) -> None:  # type: ignore[no-untyped-def]
+    class Impostor(misbehaving.Chaos):
+        pass
+
+    registered(misbehaving, "misbehaving")
+    registered(SimpleNamespace(register_solvers=hookimpl(lambda register: register(Impostor))), "impostor")
+    with pytest.raises(HarnessError, match=r"solver name 'chaos' is registered twice: misbehaving.Chaos and "
+                                           r"test_plugins.test_duplicate_and_missing_names_are_refused.<locals>.Impostor"):
+        plugins.solvers()
+    plugins.unregister_plugin("impostor")
+    registered(SimpleNamespace(register_solvers=hookimpl(lambda register: register(misbehaving.Nameless))), "anon")
+    with pytest.raises(HarnessError, match="plugin anon: Nameless has no name attribute"):
+        plugins.solvers()
+
+
+def test_a_misspelt_hook_fails_loudly() -> None:
+    import pluggy
+
+    with pytest.raises(pluggy.PluginValidationError):
+        plugins.register_plugin(SimpleNamespace(register_solver=hookimpl(lambda register: None)), "typo")
+    plugins.unregister_plugin("typo")
+
+
+def test_missing_optional_dependency_makes_a_solver_unavailable(registered) -> None:  # type: ignore[no-untyped-def]
+    class NeedsTorch(misbehaving.Chaos):
+        name = "learned"
+        requires = ("surely_not_installed_torch",)
+
+    registered(SimpleNamespace(register_solvers=hookimpl(lambda register: register(NeedsTorch))), "learned")
+    with pytest.raises(HarnessError, match="solver learned is unavailable: needs surely_not_installed_torch"):
+        plugins.get_solver("learned")
+    assert plugins.get_solver("pp").name == "pp"  # everything else keeps working
+
+
+# --- external plugins through entry points, in a subprocess ---------------------
+
+
+def _fake_distributions(folder: Path) -> None:
+    for dist, point, module, body in [
+        ("harness_fake", "fake", "harness_fake_mod", "from harness import hookimpl\n"
+         "from harness_pp import PrioritizedPlanning\n"
+         "class Fake(PrioritizedPlanning):\n    name = 'fake'\n"
+         "@hookimpl\ndef register_solvers(register):\n    register(Fake)\n"),
+        ("harness_broken", "broken", "harness_broken_mod", "import surely_not_installed_torch\n"),
+    ]:  # fmt: skip
+        info = folder / f"{dist}-1.2.dist-info"
+        info.mkdir(parents=True)
+        (info / "METADATA").write_text(f"Metadata-Version: 2.1\nName: {dist}\nVersion: 1.2\n")
+        (info / "entry_points.txt").write_text(f"[harness]\n{point} = {module}\n")
+        (folder / f"{module}.py").write_text(body)
+
+
+def _plugins_json(folder: Path, load: str | None) -> dict[str, dict]:
+    env = dict(os.environ, PYTHONPATH=str(folder))
+    env.pop("HARNESS_LOAD_PLUGINS", None)
+    if load is not None:
+        env["HARNESS_LOAD_PLUGINS"] = load
+    out = subprocess.run([sys.executable, "-m", "harness", "plugins", "--json"], env=env, capture_output=True,
+                         text=True, check=True).stdout  # fmt: skip
+    return {r["name"]: r for r in json.loads(out)}
+
+
+def test_external_plugins_load_by_entry_point_and_the_variable_selects(tmp_path: Path) -> None:
+    _fake_distributions(tmp_path)
+    everything = _plugins_json(tmp_path, None)
+    assert everything["fake"]["builtin"] is False and everything["fake"]["version"] == "1.2"
+    assert everything["fake"]["provides"] == ["solver fake"] and everything["fake"]["hooks"] == ["register_solvers"]
+    assert everything["broken"]["status"] == "unavailable: No module named 'surely_not_installed_torch'"
+    assert everything["pp"]["builtin"] is True and everything["pp"]["provides"] == ["solver pp"]
+    assert set(_plugins_json(tmp_path, "")) == {"pp", "movingai", "ledger", "dry-run"}
+    assert set(_plugins_json(tmp_path, "fake")) == {"pp", "movingai", "ledger", "dry-run", "fake"}
+
+
+# --- meta-tests: the plugin surface stays honest --------------------------------
+
+HOOKS = [name for name, f in inspect.getmembers(hookspecs, inspect.isfunction) if name.startswith("register_")]
+
+
+def test_every_hook_has_a_test_named_after_it() -> None:
+    tests = (ROOT / "tests" / "test_plugins.py").read_text()
+    assert HOOKS == ["register_commands", "register_datasets", "register_executors", "register_meters",
+                     "register_solvers"]  # fmt: skip
+    for hook in HOOKS:
+        assert f"def test_{hook}(" in tests
+
+
+def test_every_hook_is_documented_with_its_signature() -> None:
+    docs = (ROOT / "CONTRIBUTING.md").read_text()
+    for hook in HOOKS:
+        signature = str(inspect.signature(getattr(hookspecs, hook)))
+        assert f"{hook}{signature}" in docs, f"{hook}{signature} missing from CONTRIBUTING.md"

@@ -1,0 +1,66 @@
+"""Prioritized planning: the conformance kit, its IU accounting, and its results."""
+
+from __future__ import annotations
+
+import pytest
+from helpers import grid, instance
+
+from harness import InformationLedger, SolveContext, plugins
+from harness.validate import validate
+from harness_pp import PrioritizedPlanning
+
+
+@pytest.mark.harness_kit(solver=PrioritizedPlanning)
+def test_conformance(harness_check) -> None:  # type: ignore[no-untyped-def]
+    harness_check()
+
+
+def solve(inst, **params):  # type: ignore[no-untyped-def]
+    ledger = InformationLedger(inst.agents)
+    context = SolveContext(float("inf"), 60, 0, ledger)
+    return PrioritizedPlanning(**params).solve(inst, context), ledger, context
+
+
+def test_each_agent_receives_the_paths_before_it_as_reservations() -> None:
+    inst = instance(grid(".....", "....."), [(0, 0), (1, 4), (0, 4)], [(0, 4), (1, 0), (1, 2)])
+    output, ledger, _ = solve(inst)
+    assert output.status == "solved" and validate(inst, output.paths) == []
+    lengths = [len(p) for p in output.paths]
+    # Agent 0 gets nothing, agent 1 gets agent 0's path, agent 2 gets both: one IU per (cell, t).
+    assert [d.information_units for d in ledger] == [0, lengths[0], lengths[0] + lengths[1]]
+    assert all(d.kind == "reservation" for d in ledger)
+    assert {int(a) for a in ledger.addressed_to(2)[0].items[:, 0]} == {0, 1}
+
+
+def test_restarts_under_a_new_order_when_the_first_fails() -> None:
+    # Scenario order plans agent 0 first straight through the corridor, then agent 1
+    # (whose goal is on agent 0's way at the bay) cannot finish; another order works.
+    g = grid("@@@.@@@", ".......")
+    inst = instance(g, [(1, 0), (1, 6)], [(1, 6), (0, 3)])
+    output, ledger, context = solve(inst)
+    assert output.status == "solved" and validate(inst, output.paths) == []
+    assert context.stats["restarts"] == 1  # scenario order failed, the first shuffle worked
+    failing = instance(grid("....."), [(0, 0), (0, 4)], [(0, 4), (0, 0)])  # a swap in a corridor: impossible
+    output, ledger, context = solve(failing, restarts=3)
+    assert output.status == "unsolved" and context.stats["restarts"] == 4
+    assert len(ledger) == 8  # every attempt's disclosures stay on the record
+
+
+def test_shared_goals_are_proved_infeasible() -> None:
+    output, _, _ = solve(instance(grid("...."), [(0, 0), (0, 3)], [(0, 1), (0, 1)]))
+    assert output.status == "infeasible" and "share a goal" in output.message
+
+
+def test_first_ten_agents_of_random_32_scenario_1(movingai) -> None:  # type: ignore[no-untyped-def]
+    inst = movingai.scenario("random-32-32-20", "random", 1, 10)
+    output, ledger, _ = solve(inst)
+    assert output.status == "solved" and validate(inst, output.paths) == []
+    from harness.model import sum_of_costs
+
+    # 200 is the optimal sum of costs here (pymapf's CBS): prioritized planning is suboptimal.
+    assert sum_of_costs(output.paths, inst.goals) >= 200
+    assert ledger.information_units == sum(len(output.paths[a]) * (9 - a) for a in range(10))
+
+
+def test_registered_through_its_entry_point() -> None:
+    assert plugins.get_solver("pp") is PrioritizedPlanning

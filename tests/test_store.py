@@ -1,0 +1,98 @@
+"""The results store: round trips, skipping, versions, and surviving kill -9."""
+
+from __future__ import annotations
+
+import os
+import signal
+import sqlite3
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from harness import plugins
+from harness.campaign import run_all
+from harness.errors import HarnessError
+from harness.store import FORMAT_VERSION, ResultStore, unpack_ledger, unpack_paths
+from harness.validate import validate
+
+
+@pytest.fixture
+def lab():  # type: ignore[no-untyped-def]
+    return plugins.get_dataset("builtin")()
+
+
+def test_a_run_round_trips_with_its_solution_and_ledger(lab, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    inst = lab.generated("maze-8-8", 4, 2)
+    pp = plugins.get_solver("pp")
+    with ResultStore(tmp_path / "r.db") as store:
+        ((row, reused),) = run_all(pp, {"restarts": 5}, [inst], store, time_limit=10, memory_limit_mb=None)
+    assert not reused and row["status"] == "solved"
+    paths = unpack_paths(row["solution"])
+    assert paths is not None and validate(inst, paths) == []
+    ledger = unpack_ledger(row["ledger"])
+    assert ledger is not None and ledger.information_units == row["information_units"]
+    assert (row["dataset"], row["map"], row["seed"], row["agents"]) == ("builtin", "maze-8-8", 2, 4)
+    assert row["params"] == '{"order": "index", "restarts": 5}'
+
+
+def test_rerun_skips_and_force_reruns(lab, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    chosen = [lab.generated("lab-6x6", n, 0) for n in (2, 3)]
+    pp = plugins.get_solver("pp")
+    with ResultStore(tmp_path / "r.db") as store:
+        first = run_all(pp, {}, chosen, store, 10, None)
+        second = run_all(pp, {}, chosen, store, 10, None)
+        assert [reused for _, reused in second] == [True, True]
+        assert [r["id"] for r, _ in second] == [r["id"] for r, _ in first]
+        other_limit = run_all(pp, {}, chosen, store, 5, None)
+        assert [reused for _, reused in other_limit] == [False, False]  # a different experiment
+        forced = run_all(pp, {}, chosen, store, 10, None, force=True)
+        assert [reused for _, reused in forced] == [False, False]
+        assert len(list(store.runs())) == 4
+
+
+def test_other_format_version_is_a_clear_error(tmp_path: Path) -> None:
+    path = tmp_path / "r.db"
+    ResultStore(path).close()
+    with sqlite3.connect(path) as db:
+        db.execute("UPDATE meta SET value = '99' WHERE key = 'format_version'")
+    with pytest.raises(HarnessError, match=f"results format version 99, this harness reads version {FORMAT_VERSION}"):
+        ResultStore(path)
+
+
+def test_a_file_that_is_not_a_store(tmp_path: Path) -> None:
+    (tmp_path / "notes.db").write_text("hello, this is not sqlite" * 100)
+    with pytest.raises(HarnessError, match="not a harness results database"):
+        ResultStore(tmp_path / "notes.db")
+    with sqlite3.connect(tmp_path / "other.db") as db:
+        db.execute("CREATE TABLE t (x)")
+    with pytest.raises(HarnessError, match="an SQLite file that is not a harness results store"):
+        ResultStore(tmp_path / "other.db")
+
+
+def test_kill_9_mid_run_loses_only_runs_in_flight(movingai, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    out = tmp_path / "r.db"
+    command = [sys.executable, "-m", "harness", "run", "--solver", "pp", "--map", "random-32-32-20",
+               "--scen", "1:3", "--agents", "10:100:10", "--out", str(out)]  # fmt: skip
+    process = subprocess.Popen(command, stderr=subprocess.PIPE, stdout=subprocess.DEVNULL, text=True)
+    assert process.stderr is not None
+    finished = 0
+    for line in process.stderr:
+        finished += line.startswith("Finished")
+        if finished == 4:
+            os.kill(process.pid, signal.SIGKILL)
+            break
+    process.wait()
+    assert process.returncode == -signal.SIGKILL
+    with ResultStore(out) as store:
+        recorded = len(list(store.runs()))
+    assert 4 <= recorded < 30
+    again = subprocess.run(command, capture_output=True, text=True)
+    assert again.returncode == 0, again.stderr
+    assert again.stderr.count("Skipped") == recorded
+    with ResultStore(out) as store:
+        rows = list(store.runs())
+    assert len(rows) == 30
+    assert len({r["run_key"] for r in rows}) == 30
+    assert {(r["scen"], r["agents"]) for r in rows} == {(s, n) for s in (1, 2, 3) for n in range(10, 101, 10)}
