@@ -39,7 +39,9 @@ def test_restarts_under_a_new_order_when_the_first_fails() -> None:
     inst = instance(g, [(1, 0), (1, 6)], [(1, 6), (0, 3)])
     output, ledger, context = solve(inst)
     assert output.status == "solved" and validate(inst, output.paths) == []
-    assert context.stats["restarts"] == 1  # scenario order failed, the first shuffle worked
+    assert context.stats["restarts"] >= 1  # scenario order failed
+    last = list(ledger)[-2:]  # the order that worked planned agent 1 first
+    assert [(d.recipient, d.information_units) for d in last] == [(1, 0), (0, len(output.paths[1]))]
     failing = instance(grid("....."), [(0, 0), (0, 4)], [(0, 4), (0, 0)])  # a swap in a corridor: impossible
     output, ledger, context = solve(failing, restarts=3)
     assert output.status == "unsolved" and context.stats["restarts"] == 4
