@@ -72,6 +72,7 @@ def load() -> None:
         except ImportError as error:
             record.status = f"unavailable: {error}"
             continue
+        record.version = str(getattr(module, "__version__", record.version))
         if pm.is_registered(module):
             continue
         pm.register(module, name=point.name)

@@ -203,5 +203,5 @@ def test_every_hook_has_a_test_named_after_it() -> None:
 def test_every_hook_is_documented_with_its_signature() -> None:
     docs = (ROOT / "CONTRIBUTING.md").read_text()
     for hook in HOOKS:
-        signature = str(inspect.signature(getattr(hookspecs, hook)))
+        signature = str(inspect.signature(getattr(hookspecs, hook))).replace("'", "")
         assert f"{hook}{signature}" in docs, f"{hook}{signature} missing from CONTRIBUTING.md"

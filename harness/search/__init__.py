@@ -8,6 +8,7 @@ from __future__ import annotations
 
 from .astar import astar
 from .distance import distance_map, distance_table
+from .prioritized import plan_in_order
 from .spacetime import DeadlineExceeded, ReservationTable, space_time_astar
 
 __all__ = [
@@ -16,5 +17,6 @@ __all__ = [
     "astar",
     "distance_map",
     "distance_table",
+    "plan_in_order",
     "space_time_astar",
 ]

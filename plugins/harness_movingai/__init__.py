@@ -115,7 +115,13 @@ class MovingAI(FileDataset):
 
     def fetch(self, source: str | None = None) -> str:
         archives = [(a["file"], bool(a.get("required", True))) for a in self.manifest["archives"]]
-        record = fetch_archives(source or self.source(), archives, self.root, self.notify)
+        try:
+            record = fetch_archives(source or self.source(), archives, self.root, self.notify)
+        except HarnessError as error:
+            if "download failed" not in str(error):
+                raise
+            hint = "offline? point HARNESS_MOVINGAI_URL or --from at a copy of the archives, or use --dataset builtin"
+            raise HarnessError(f"{error} ({hint})") from None
         self.__dict__.pop("index", None)
         maps, scens = self._files()
         return f"movingai: {len(maps)} maps, {len(scens)} scenario files from {record['source']} into {self.root}"

@@ -13,8 +13,7 @@ from typing import Callable
 
 from harness import Instance, Parameter, SolveContext, Solver, SolverOutput, hookimpl
 from harness.instances import obvious_infeasibility
-from harness.model import Cell
-from harness.search import DeadlineExceeded, ReservationTable, distance_table, space_time_astar
+from harness.search import DeadlineExceeded, distance_table, plan_in_order
 
 __version__ = "0.1.0"
 
@@ -42,10 +41,11 @@ class PrioritizedPlanning(Solver):
             lengths = [distance_table(grid, g)[grid.index(s)] for s, g in zip(starts, goals)]
             order.sort(key=lambda a: -lengths[a])
         rng = random.Random(context.seed)
-        context.stats.update(restarts=0, expansions_calls=0)
+        context.stats.update(restarts=0, attempts=0)
         try:
             for attempt in range(self.params["restarts"] + 1):
-                paths = self._attempt(instance, order, context)
+                context.stats["attempts"] = attempt + 1
+                paths = plan_in_order(grid, starts, goals, order, context.ledger, context.deadline)
                 if paths is not None:
                     return SolverOutput.solved(paths)
                 context.stats["restarts"] = attempt + 1
@@ -53,27 +53,6 @@ class PrioritizedPlanning(Solver):
         except DeadlineExceeded:
             return SolverOutput("timeout", message=f"deadline passed after {context.stats['restarts']} restarts")
         return SolverOutput("unsolved", message=f"no order of {self.params['restarts'] + 1} tried worked")
-
-    def _attempt(self, instance: Instance, order: list[int], context: SolveContext) -> list[list[Cell]] | None:
-        table = ReservationTable(instance.grid)
-        paths: list[list[Cell]] = [[] for _ in range(instance.agents)]
-        planned: list[int] = []
-        for agent in order:
-            context.ledger.disclose(
-                agent,
-                "reservation",
-                [(other, r, c, t) for other in planned for t, (r, c) in enumerate(paths[other])],
-            )
-            context.stats["expansions_calls"] += 1
-            path = space_time_astar(
-                instance.grid, instance.starts[agent], instance.goals[agent], table, deadline=context.deadline
-            )
-            if path is None:
-                return None
-            table.reserve_path(path)
-            paths[agent] = path
-            planned.append(agent)
-        return paths
 
 
 @hookimpl
