@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Sequence
+from typing import Callable, Sequence
 
 from .errors import HarnessError
 from .interfaces import Dataset
@@ -43,8 +43,12 @@ class Selection:
     seed: int = 0
 
 
-def instances(dataset: Dataset, selection: Selection) -> list[Instance]:
-    """Every instance the selection names, built up front so a bad choice fails before any run."""
+def instances(dataset: Dataset, selection: Selection, notify: Callable[[str], None] = lambda line: None) -> list[Instance]:
+    """Every instance the selection names, built up front so a bad choice fails before any run.
+
+    Without ``--scen`` or ``--instances`` a map's first scenario is used; a map
+    with no scenario files at all gets one generated instance (and a note).
+    """
     if any(a < 1 for a in selection.agents):
         raise HarnessError("--agents: every agent count must be at least 1")
     result: list[Instance] = []
@@ -54,6 +58,15 @@ def instances(dataset: Dataset, selection: Selection) -> list[Instance]:
         if scens is None and selection.instances is None:
             available = dataset.scenarios(map_name, selection.scen_type)
             scens = available[:1] or None
+            if scens is None:
+                for other in ("random", "even"):
+                    if other != selection.scen_type and dataset.scenarios(map_name, other):
+                        raise HarnessError(
+                            f"map {map_name} has no {selection.scen_type} scenarios (it has {other} ones: "
+                            f"--scen-type {other}), or generate instances with --instances N --seed S"
+                        )
+                notify(f"Map {map_name} has no scenario files: generating 1 instance (seed {selection.seed}); "
+                       "use --instances N --seed S for more")  # fmt: skip
         if scens is not None and selection.instances is None:
             for number in scens:
                 for agents in selection.agents:

@@ -73,7 +73,22 @@ def test_generated_instances_on_the_builtin_dataset(tmp_path: Path) -> None:
 )
 def test_run_user_errors_are_one_line_and_exit_2(movingai, tmp_path: Path, args: list[str], line: str) -> None:  # type: ignore[no-untyped-def]
     user_error(harness("run", *args, "--out", str(tmp_path / "r.db")), line)
-    assert not (tmp_path / "r.db").exists() or "--param" in args[-2:]
+    assert not (tmp_path / "r.db").exists()  # nothing is written before the input is known to be good
+
+
+def test_a_map_without_scenarios_gets_a_generated_instance(movingai, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    result = harness("run", "--solver", "pp", "--map", "den312d", "--agents", "8", "--out", str(tmp_path / "r.db"),
+                     "--json")  # fmt: skip
+    assert result.stderr.splitlines()[0] == (
+        "Map den312d has no scenario files: generating 1 instance (seed 0); use --instances N --seed S for more"
+    )
+    assert json.loads(result.stdout)["seed"] == 0
+
+
+def test_asking_for_a_scenario_type_the_map_lacks_is_an_error(movingai, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    result = harness("run", "--solver", "pp", "--scen-type", "even", "--out", str(tmp_path / "r.db"))
+    user_error(result, "map random-32-32-20 has no even scenarios (it has random ones: --scen-type random), "
+               "or generate instances with --instances N --seed S")  # fmt: skip
 
 
 def test_agents_beyond_the_scenario_rows(movingai, mirror: Path, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
@@ -228,3 +243,10 @@ def test_datasets_fetch_refuses_a_corrupted_archive(tmp_path: Path, data_dir: Pa
 def test_datasets_fetch_from_a_missing_directory(tmp_path: Path) -> None:
     user_error(harness("datasets", "fetch", "movingai", "--from", str(tmp_path / "nope")),
                f"--from {tmp_path / 'nope'}: no such directory")  # fmt: skip
+
+
+def test_the_readme_main_job_defaults(movingai, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    result = harness("run", "--solver", "pp", "--dataset", "movingai", "--out", str(tmp_path / "r.db"), "--json")
+    runs = [json.loads(line) for line in result.stdout.splitlines()]
+    assert [(r["map"], r["scen"], r["agents"], r["time_limit"]) for r in runs] == [
+        ("random-32-32-20", 1, n, 60.0) for n in (10, 20, 30)]  # fmt: skip

@@ -179,3 +179,15 @@ def test_deadline_raises() -> None:
         table.block_vertex((29, 29), t)
     with pytest.raises(DeadlineExceeded):
         space_time_astar(g, (0, 0), (29, 29), table, deadline=0.0)
+
+
+def test_time_window_forbids_a_cell_for_its_whole_span() -> None:
+    g = grid("...", "...")
+    table = ReservationTable(g)
+    table.block_window((0, 1), 0, 5)  # the direct route's middle cell, t = 0..5
+    path = space_time_astar(g, (0, 0), (0, 2), table)
+    assert path is not None and len(path) - 1 == 4  # around through the bottom row
+    assert all(not (cell == (0, 1) and t <= 5) for t, cell in enumerate(path))
+    table.block_window((1, 1), 0, 9)
+    path = space_time_astar(g, (0, 0), (0, 2), table)
+    assert path is not None and len(path) - 1 == 7  # waits for (0,1) to open at t=6

@@ -27,6 +27,9 @@ class HarnessGroup(click.Group):
                 raise
             click.secho(f"Error: {error}", fg="red", err=True)
             sys.exit(2)
+        except KeyboardInterrupt:
+            click.secho("Interrupted: runs already recorded are kept; rerun the command to continue", err=True)
+            sys.exit(130)
 
 
 @click.group(cls=HarnessGroup)

@@ -64,12 +64,12 @@ def command(solver: str, dataset: str, maps: tuple[str, ...], scen: str | None, 
         instances=instances,
         seed=seed,
     )
-    chosen = instances_of(source, selection)
+    params = solver_cls(**_params(param_pairs)).params  # a bad parameter fails before anything is written
+    chosen = instances_of(source, selection, lambda line: click.echo(line, err=True))
     err = Console(stderr=True)
     with ResultStore(out) as store:
         with _Progress(err, len(chosen)) as progress:
-            rows = run_all(solver_cls, _params(param_pairs), chosen, store, limit, memory_limit, seed,
-                           force, progress.event)  # fmt: skip
+            rows = run_all(solver_cls, params, chosen, store, limit, memory_limit, seed, force, progress.event)
     if as_json:
         for row, reused in rows:
             click.echo(json.dumps(run_json(row, reused)))
