@@ -44,7 +44,7 @@ def run_all(
     resolved = solver_cls(**params).params  # unknown or malformed parameters fail before any run
     done: list[tuple[sqlite3.Row, bool]] = []
     for instance in instances:
-        key = RunKey(solver_cls.name, solver_cls.version, resolved, instance.provenance, time_limit)
+        key = RunKey(solver_cls.name, solver_cls.version, resolved, instance.provenance, time_limit, seed)
         existing = None if force else store.get(key)
         if existing is not None:
             on_event("skipped", instance, existing)

@@ -72,6 +72,7 @@ def run_json(run: sqlite3.Row, reused: bool) -> dict[str, Any]:
         "scen": run["scen"],
         "seed": run["seed"],
         "agents": run["agents"],
+        "solver_seed": run["solver_seed"],
         "status": run["status"],
         "makespan": run["makespan"],
         "sum_of_costs": run["sum_of_costs"],

@@ -40,6 +40,7 @@ COLUMNS = (
     "scen INTEGER",
     "seed INTEGER",
     "agents INTEGER NOT NULL",
+    "solver_seed INTEGER NOT NULL",
     "time_limit REAL NOT NULL",
     "memory_limit_mb INTEGER",
     "status TEXT NOT NULL",
@@ -71,12 +72,13 @@ class RunKey:
     params: dict[str, Any]
     provenance: Provenance
     time_limit: float
+    solver_seed: int = 0
 
     @property
     def digest(self) -> str:
         p = self.provenance
         identity = [self.solver, self.solver_version, sorted(self.params.items()), p.dataset, p.map,
-                    p.scen_type, p.scen, p.seed, p.agents, float(self.time_limit)]  # fmt: skip
+                    p.scen_type, p.scen, p.seed, p.agents, float(self.time_limit), self.solver_seed]  # fmt: skip
         return hashlib.sha256(json.dumps(identity, default=str).encode()).hexdigest()[:32]
 
 
@@ -170,6 +172,7 @@ class ResultStore:
             "scen": p.scen,
             "seed": p.seed,
             "agents": p.agents,
+            "solver_seed": key.solver_seed,
             "time_limit": float(key.time_limit),
             "memory_limit_mb": memory_limit_mb,
             "status": result.status,

@@ -47,9 +47,11 @@ def test_rerun_skips_and_force_reruns(lab, tmp_path: Path) -> None:  # type: ign
         assert [r["id"] for r, _ in second] == [r["id"] for r, _ in first]
         other_limit = run_all(pp, {}, chosen, store, 5, None)
         assert [reused for _, reused in other_limit] == [False, False]  # a different experiment
+        other_seed = run_all(pp, {}, chosen, store, 10, None, seed=1)
+        assert [r["solver_seed"] for r, reused in other_seed if not reused] == [1, 1]
         forced = run_all(pp, {}, chosen, store, 10, None, force=True)
         assert [reused for _, reused in forced] == [False, False]
-        assert len(list(store.runs())) == 4
+        assert len(list(store.runs())) == 6
 
 
 def test_other_format_version_is_a_clear_error(tmp_path: Path) -> None:

@@ -39,7 +39,7 @@ def _params(pairs: tuple[str, ...]) -> dict[str, str]:
 @click.option("--instances", type=int, help="Generate N seeded instances per map instead of reading scenarios.")
 @click.option("--seed", type=int, default=0, show_default=True, help="First seed for --instances; also the solver's seed.")
 @click.option("--time-limit", type=float, help="Seconds per run, enforced by the harness. Default: 60.")
-@click.option("--memory-limit", type=int, default=4096, show_default=True, help="MB of address space per run.")
+@click.option("--memory-limit", type=int, default=4096, show_default=True, help="MB of address space per run (0: no cap).")
 @click.option("--param", "param_pairs", multiple=True, help="Solver parameter KEY=VALUE; repeatable.")
 @click.option("--out", default="results/harness.db", show_default=True, help="Results database.")
 @click.option("--force", is_flag=True, help="Rerun runs that are already recorded.")
