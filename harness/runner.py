@@ -96,14 +96,14 @@ def run_isolated(
     message = None
     budget = kill_after(time_limit)
     try:
-        if receiver.poll(budget):
+        timed_out = not receiver.poll(budget)
+        if not timed_out:
             try:
                 message = receiver.recv()
             except (EOFError, OSError):
-                message = None
-        killed = message is None and process.is_alive()
+                message = None  # the child died without a word: its exit code says how
     finally:
-        if process.is_alive() and message is None:
+        if message is None and process.is_alive():
             process.kill()
         process.join(5)
         if process.is_alive():
@@ -112,7 +112,7 @@ def run_isolated(
         receiver.close()
     wall = time.perf_counter() - wall_start
     if message is None:
-        if killed:
+        if timed_out:
             return RunResult("timeout", wall, error=f"killed after {budget:.1f} s: the solver ignored its deadline")
         code = process.exitcode
         if code is not None and code < 0:

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import os
+import signal
 import time
 from typing import Callable
 
@@ -10,7 +12,7 @@ from harness_pp import PrioritizedPlanning
 
 
 class Chaos(Solver):
-    """Misbehaves according to the agent count: 1 crash, 2 hang, 3 hog memory, 4 lie, else solve."""
+    """Misbehaves according to the agent count: 1 crash, 2 hang, 3 hog memory, 4 lie, 6 segfault, else solve."""
 
     name = "chaos"
     version = "1"
@@ -30,6 +32,8 @@ class Chaos(Solver):
         if n == 4:
             paths = [[s, g] for s, g in zip(instance.starts, instance.goals)]  # teleports
             return SolverOutput.solved(paths)
+        if n == 6:
+            os.kill(os.getpid(), signal.SIGSEGV)
         if self.params["nap"]:
             time.sleep(self.params["nap"])  # then answers late, ignoring the deadline
             context = SolveContext(context.deadline + 3600, context.time_limit, context.seed, context.ledger)

@@ -31,6 +31,12 @@ def test_hang_is_killed_as_timeout(lab) -> None:  # type: ignore[no-untyped-def]
     assert 1.5 < result.runtime_s < 10
 
 
+def test_a_hard_crash_is_an_error_naming_the_signal(lab) -> None:  # type: ignore[no-untyped-def]
+    result = run_isolated(Chaos, {}, lab.generated("lab-6x6", 6, 0), time_limit=5)
+    assert (result.status, result.error) == ("error", "solver process killed by SIGSEGV")
+    assert result.runtime_s < 5
+
+
 def test_unbounded_allocation_is_out_of_memory(lab) -> None:  # type: ignore[no-untyped-def]
     result = run_isolated(Chaos, {}, lab.generated("lab-6x6", 3, 0), time_limit=20, memory_limit_mb=400)
     assert result.status == "out-of-memory"
