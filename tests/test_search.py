@@ -27,14 +27,36 @@ def bfs(g: GridMap, goal: tuple[int, int]) -> dict[tuple[int, int], int]:
     return seen
 
 
+def wavefront(g: GridMap, goal: tuple[int, int]) -> np.ndarray:
+    """A second, vectorised implementation: one numpy step per distance ring."""
+    free = g.free
+    dist = np.full(free.shape, -1, dtype=np.int32)
+    frontier = np.zeros_like(free)
+    frontier[goal] = True
+    seen = frontier.copy()
+    ring = 0
+    while frontier.any():
+        dist[frontier] = ring
+        step = np.zeros_like(free)
+        step[1:, :] |= frontier[:-1, :]
+        step[:-1, :] |= frontier[1:, :]
+        step[:, 1:] |= frontier[:, :-1]
+        step[:, :-1] |= frontier[:, 1:]
+        frontier = step & free & ~seen
+        seen |= frontier
+        ring += 1
+    return dist
+
+
 @pytest.mark.parametrize("name", MAPS)
-def test_distance_map_matches_plain_bfs(movingai, name: str) -> None:  # type: ignore[no-untyped-def]
+def test_distance_map_matches_two_other_implementations(movingai, name: str) -> None:  # type: ignore[no-untyped-def]
     g = movingai.load_map(name)
     rng = random.Random(name)
     free = [tuple(map(int, rc)) for rc in np.argwhere(g.free)]
     for goal in rng.sample(free, 3):
         expected = bfs(g, goal)
         got = distance_map(g, goal)
+        assert np.array_equal(got, wavefront(g, goal))
         for cell in rng.sample(free, 200):
             assert got[cell] == expected.get(cell, -1)
         assert (got >= 0).sum() == len(expected)
