@@ -14,7 +14,7 @@ import pluggy
 if TYPE_CHECKING:
     import click
 
-    from .interfaces import Dataset, Executor, Meter, Solver
+    from .interfaces import Dataset, Executor, Meter, Planner, Solver
 
 hookspec = pluggy.HookspecMarker("harness")
 hookimpl = pluggy.HookimplMarker("harness")
@@ -53,6 +53,15 @@ def register_datasets(register: Callable[[type[Dataset]], None]) -> None:
 
     Call ``register(DatasetClass)`` for each ``harness.Dataset`` subclass;
     ``DatasetClass.name`` is what ``--dataset`` selects.
+    """
+
+
+@hookspec
+def register_planners(register: Callable[[type[Planner]], None]) -> None:
+    """Called when a solver looks up its single-agent planner.
+
+    Call ``register(PlannerClass)`` for each ``harness.Planner`` subclass (a
+    search, or a learned policy) that solvers such as ``icmapf`` can select.
     """
 
 

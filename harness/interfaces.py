@@ -155,6 +155,38 @@ class Executor(Plugin):
         """Execute ``paths`` in lockstep and report; never modify the plan."""
 
 
+@dataclass(frozen=True)
+class PlanRequest:
+    """One single-agent planning task, with everything the agent has been told.
+
+    ``forbidden`` holds cells the agent must avoid from ``first`` to ``last``
+    (inclusive; ``last`` None: for good); ``moving`` holds other agents'
+    sub-paths as ``((cell, t), ...)`` sequences (time-indexed obstacles; a
+    planner must also not swap with them). ``park`` means ``target`` is the
+    agent's goal, where it must be able to stay for good.
+    """
+
+    start: Cell
+    start_time: int
+    target: Cell
+    park: bool = True
+    forbidden: tuple[tuple[Cell, int, int | None], ...] = ()
+    moving: tuple[tuple[tuple[Cell, int], ...], ...] = ()
+    region: tuple[int, int, int, int] | None = None  # row0, col0, row1, col1 (inclusive) the path must stay in
+    max_time: int | None = None
+
+
+class Planner(Plugin):
+    """A single-agent planner: what an agent uses to plan alone and to replan
+    under the constraints it is sent (the IC-MAPF agent side)."""
+
+    @abstractmethod
+    def plan(self, grid: GridMap, request: PlanRequest, deadline: float | None) -> list[Cell] | None:
+        """A path from ``request.start`` at ``request.start_time`` to ``request.target``
+        (``path[k]`` at time ``start_time + k``) obeying every constraint, or
+        ``None``. Raise ``harness.search.DeadlineExceeded`` past ``deadline``."""
+
+
 class Dataset(Plugin):
     """A source of maps and instances."""
 

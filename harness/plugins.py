@@ -19,7 +19,7 @@ import pluggy
 
 from . import hookspecs
 from .errors import HarnessError, PluginUnavailable
-from .interfaces import Dataset, Executor, Meter, Plugin, Solver
+from .interfaces import Dataset, Executor, Meter, Planner, Plugin, Solver
 
 ENTRY_POINT_GROUP = "harness"
 DISTRIBUTION = "mapf-harness"
@@ -134,6 +134,10 @@ def datasets() -> dict[str, type[Dataset]]:
     return {name: cls for name, (cls, _) in _collect("register_datasets", Dataset).items()}
 
 
+def planners() -> dict[str, type[Planner]]:
+    return {name: cls for name, (cls, _) in _collect("register_planners", Planner).items()}
+
+
 def missing_requirements(cls: type[Plugin]) -> list[str]:
     return [module for module in cls.requires if importlib.util.find_spec(module) is None]
 
@@ -161,6 +165,10 @@ def get_executor(name: str) -> type[Executor]:
     return _pick("executor", executors(), name)
 
 
+def get_planner(name: str) -> type[Planner]:
+    return _pick("planner", planners(), name)
+
+
 def add_commands(cli: Any) -> None:
     load()
     pm.hook.register_commands(cli=cli)
@@ -175,6 +183,7 @@ def records() -> list[PluginRecord]:
         ("meter", "register_meters", Meter),
         ("executor", "register_executors", Executor),
         ("dataset", "register_datasets", Dataset),
+        ("planner", "register_planners", Planner),
     ]
     for kind, hook, base in kinds:
         for name, (cls, owner) in _collect(hook, base).items():

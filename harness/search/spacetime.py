@@ -105,6 +105,7 @@ def space_time_astar(
     park: bool = True,
     max_time: int | None = None,
     deadline: float | None = None,
+    allowed: set[int] | None = None,
 ) -> list[Cell] | None:
     """A shortest path (fewest timesteps) from ``start`` at ``start_time`` to ``goal``.
 
@@ -113,7 +114,7 @@ def space_time_astar(
     ``None`` when no such path exists (the search is complete: after the last
     time-bounded constraint the problem is static, so states are merged).
     ``deadline`` is a ``time.monotonic()`` value; passing it raises
-    ``DeadlineExceeded``.
+    ``DeadlineExceeded``. ``allowed`` (flat indices) confines the path to a region.
     """
     table = reservations or ReservationTable(grid)
     width, cells = grid.width, grid.height * grid.width
@@ -168,6 +169,8 @@ def space_time_astar(
             if there != here and (edge_base + here) * cells + there in edge:
                 continue
             if ((nt if nt < settle else settle) * cells + there) in closed:
+                continue
+            if allowed is not None and there not in allowed:
                 continue
             g_left = h[there]
             if earliest_rest - nt > g_left:

@@ -1,0 +1,119 @@
+"""The agent side of IC-MAPF: planning alone (S1) and replanning under alerts (S4).
+
+An agent holds an ``AgentView``: the static map, its own start, goal and plan,
+and the disclosures addressed to it through the run's information ledger. It
+has no reference to the coordinator or to any other agent's plan, so whatever
+it learns about others it learns from a disclosure, which the ledger counts.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from dataclasses import dataclass, field
+
+from harness import Disclosure, PlanRequest, Planner
+from harness.model import Cell, GridMap
+
+from .detect import at, rest_time
+
+
+@dataclass
+class AgentView:
+    grid: GridMap
+    agent: int
+    start: Cell
+    goal: Cell
+    plan: list[Cell] = field(default_factory=list)
+    inbox: list[Disclosure] = field(default_factory=list)
+
+    def receive(self, disclosure: Disclosure) -> None:
+        if disclosure.recipient != self.agent:
+            raise ValueError(f"disclosure for agent {disclosure.recipient} delivered to agent {self.agent}")
+        if not any(d is disclosure for d in self.inbox):
+            self.inbox.append(disclosure)
+
+
+@dataclass(frozen=True)
+class Alert:
+    """What the coordinator tells an agent about one conflict: when to rewind to,
+    how far the window reaches, and the disclosures that come with it."""
+
+    conflict_time: int
+    rewind_to: int  # t_{j-r}
+    window_end: int  # t_{j+r}
+    to_goal: bool = False  # replan to the goal instead of back to the own plan at window_end
+    static: Disclosure | None = None  # cells to avoid over the window (S4.1)
+    forever: bool = False  # the static cells are agents resting at their goals: avoid them for good
+    dynamic: tuple[Disclosure, ...] = ()  # other agents' sub-paths (S4.2), one disclosure each
+
+
+class Agent:
+    def __init__(self, view: AgentView, planner: Planner) -> None:
+        self.view = view
+        self.planner = planner
+
+    def plan_alone(self, start_time: int = 0, deadline: float | None = None) -> list[Cell] | None:
+        """S1: a plan from the static map and the agent's own start and goal only."""
+        v = self.view
+        request = PlanRequest(v.start, start_time, v.goal, park=True)
+        segment = self.planner.plan(v.grid, request, deadline)
+        if segment is None:
+            return None
+        return [v.start] * start_time + segment
+
+    def replan(self, alert: Alert, deadline: float | None = None) -> list[Cell] | None:
+        """S4.1/S4.2: replace the window of the own plan, obeying the alert."""
+        v = self.view
+        for disclosure in (alert.static, *alert.dynamic):
+            if disclosure is not None:
+                v.receive(disclosure)
+        t0 = alert.rewind_to
+        start = at(v.plan, t0)
+        to_goal = alert.to_goal or alert.window_end >= rest_time(v.plan)
+        target = v.goal if to_goal else v.plan[alert.window_end]
+        forbidden: tuple[tuple[Cell, int, int | None], ...] = ()
+        if alert.static is not None:
+            last = None if alert.forever else alert.window_end
+            forbidden = tuple(((r, c), t0, last) for r, c, _ in alert.static.cells())
+        moving = tuple(tuple(((r, c), t) for r, c, t in d.cells()) for d in alert.dynamic)
+        request = PlanRequest(start, t0, target, park=to_goal, forbidden=forbidden, moving=moving)
+        segment = self.planner.plan(v.grid, request, deadline)
+        if segment is None:
+            return None
+        prefix = [at(v.plan, t) for t in range(t0)]
+        suffix = [] if to_goal else v.plan[alert.window_end + 1 :]
+        return prefix + segment + suffix
+
+    def parking_routes(self, t0: int, occupied: Disclosure, radius: int) -> list[list[Cell]]:
+        """S4.0: routes from the own position at ``t0`` to nearby parking cells,
+        at most ``radius`` moves away, through cells the occupancy disclosure
+        leaves free; nearest first."""
+        v = self.view
+        v.receive(occupied)
+        blocked = {(r, c) for r, c, _ in occupied.cells()}
+        origin = at(v.plan, t0)
+        parent: dict[Cell, Cell | None] = {origin: None}
+        frontier = deque([(origin, 0)])
+        routes = []
+        while frontier:
+            here, hops = frontier.popleft()
+            if here != origin:
+                route = [here]
+                while parent[route[-1]] is not None:
+                    route.append(parent[route[-1]])  # type: ignore[arg-type]
+                routes.append(route[::-1])
+            if hops == radius:
+                continue
+            for there in v.grid.neighbors[v.grid.index(here)]:
+                cell = v.grid.cell(there)
+                if cell not in parent and cell not in blocked:
+                    parent[cell] = here
+                    frontier.append((cell, hops + 1))
+        return routes
+
+    def yield_plan(self, t0: int, route: list[Cell], wait: int) -> list[Cell]:
+        """Step aside along ``route``, wait, come back, and carry on with the own plan."""
+        v = self.view
+        prefix = [at(v.plan, t) for t in range(t0)]
+        detour = route + [route[-1]] * wait + route[-2::-1]
+        return prefix + detour + v.plan[t0 + 1 :]

@@ -1,0 +1,330 @@
+"""The coordinator: S2 detection, S3 control, and the S4 tiers it escalates through.
+
+It holds the global view (every plan). Agents get other-agent information only
+as disclosures it makes through the ledger: the conflict cells (S4.1), short
+sub-paths of conflicting agents (S4.2), local occupancy for a yield (S4.0), and
+the states a local joint planner is given (S4.3). Every candidate repair is
+re-simulated against all other agents before it is committed.
+"""
+
+from __future__ import annotations
+
+import random
+import time
+from collections import Counter
+from dataclasses import dataclass
+from typing import Any
+
+from harness import InformationLedger, Instance, Planner
+from harness.model import Cell
+from harness.search import DeadlineExceeded, ReservationTable
+
+from .agent import Agent, AgentView, Alert
+from .detect import Conflict, Occupancy, at, detect, rest_time
+from .joint import joint_astar
+
+TIERS = ("yield", "static", "dynamic", "joint")
+KIND_OF_TIER = {"yield": "occupancy", "static": "static-cells", "dynamic": "dynamic-subpath", "joint": "joint-window"}
+
+
+@dataclass(frozen=True)
+class Settings:
+    policy: str
+    rewind: int
+    window: int
+    parking_radius: int
+    max_wait: int
+    dynamic_rounds: int
+    joint_agents: int
+    joint_window: int
+    joint_expansions: int
+    repairs_per_agent: int
+    phases: int
+    tiers: tuple[str, ...]
+    try_other: bool
+
+
+class Coordinator:
+    def __init__(self, instance: Instance, planner: Planner, ledger: InformationLedger, settings: Settings,
+                 seed: int, deadline: float, stats: dict[str, Any]) -> None:  # fmt: skip
+        self.instance, self.grid, self.ledger, self.settings = instance, instance.grid, ledger, settings
+        self.rng = random.Random(seed)
+        self.deadline = deadline
+        self.stats = stats
+        self.agents = [Agent(AgentView(instance.grid, a, s, g), planner)
+                       for a, (s, g) in enumerate(zip(instance.starts, instance.goals))]  # fmt: skip
+        self.deferred: set[int] = set()
+        self.scale = 1
+        self.repairs: Counter[int] = Counter()
+        self.resolved: Counter[str] = Counter()
+        stats.update(resolved_by_tier=self.resolved, deferred=0, phases=0, repairs=0, iterations=0)
+
+    # --- the pipeline ----------------------------------------------------------------
+
+    def solve(self) -> list[list[Cell]] | None:
+        paths = []
+        for agent in self.agents:  # S1: every agent alone
+            path = agent.plan_alone(0, self.deadline)
+            if path is None:
+                return None
+            agent.view.plan = path
+            paths.append(path)
+        self.occupancy = Occupancy(paths)
+        self.stats["initial_conflicts"] = len(detect(paths))
+        for phase in range(1, self.settings.phases + 1):
+            self.stats["phases"] = phase
+            self.scale = phase
+            self.repairs.clear()
+            if phase > 1:
+                if not self.deferred:
+                    break
+                self._reintroduce()
+            self._resolve_all()
+            if not self.deferred:
+                break
+        if self.deferred or detect(self.occupancy.paths):
+            return None
+        return [list(p) for p in self.occupancy.paths]
+
+    def _resolve_all(self) -> None:
+        while True:
+            if time.monotonic() > self.deadline:
+                raise DeadlineExceeded
+            conflicts = detect(self.occupancy.paths)
+            if not conflicts:
+                return
+            self.stats["iterations"] += 1
+            conflict = conflicts[0]
+            chosen = self._resolve(conflict, conflicts)
+            if chosen is not None:
+                self._defer(chosen)
+
+    def _reintroduce(self) -> None:
+        """Phase 2+: deferred agents wait at their starts until the others are done, then plan alone."""
+        others = [p for a, p in enumerate(self.occupancy.paths) if a not in self.deferred]
+        begin = max((rest_time(p) for p in others), default=0)
+        for agent in sorted(self.deferred):
+            path = self.agents[agent].plan_alone(begin, self.deadline)
+            if path is not None:
+                self._commit(agent, path, count=False)
+        self.deferred.clear()
+
+    # --- S3: control ---------------------------------------------------------------------
+
+    def _resolve(self, conflict: Conflict, conflicts: list[Conflict]) -> int | None:
+        """Try the tiers; ``None`` when resolved, else the agent to defer."""
+        movable = [a for a in conflict.agents if a not in self.deferred]
+        if not movable:
+            return conflict.agents[0]
+        chosen = self._select(movable, conflicts, conflict)
+        order = [chosen] + ([a for a in movable if a != chosen] if self.settings.try_other else [])
+        for agent in order:
+            if self.repairs[agent] >= self.settings.repairs_per_agent * self.scale:
+                continue
+            memo: dict[str, Any] = {}
+            for tier in self.settings.tiers:
+                actor = agent
+                if tier == "yield":
+                    anchored = [a for a in movable if self._anchored(a, conflict.time)]
+                    actor = anchored[0] if anchored and agent == chosen else agent
+                if getattr(self, f"_try_{tier}")(actor, conflict, memo):
+                    self.resolved[tier] += 1
+                    return None
+        return chosen
+
+    def _select(self, movable: list[int], conflicts: list[Conflict], conflict: Conflict) -> int:
+        if len(movable) == 1:
+            return movable[0]
+        policy = self.settings.policy
+        if policy == "random":
+            return self.rng.choice(movable)
+        if policy == "farthest":
+            t0 = self._rewind(conflict.time)
+            return max(movable, key=lambda a: (self._manhattan(at(self.occupancy.paths[a], t0), self.instance.goals[a]), -a))
+        involvement = Counter(a for c in conflicts for a in c.agents)
+        return min(movable, key=lambda a: (involvement[a], a))  # fewest future collisions
+
+    def _anchored(self, agent: int, t: int) -> bool:
+        """Parked at its start so far, or arrived and waiting at its goal."""
+        path = self.occupancy.paths[agent]
+        start = self.instance.starts[agent]
+        return t >= rest_time(path) or all(at(path, u) == start for u in range(t + 1))
+
+    # --- S4 tiers ------------------------------------------------------------------------
+
+    def _try_yield(self, agent: int, conflict: Conflict, memo: dict[str, Any]) -> bool:
+        """S4.0: step aside to a parking cell 1..radius moves away, wait, come back."""
+        t0, end = self._rewind(conflict.time), self._window_end(conflict.time)
+        radius = self.settings.parking_radius * self.scale
+        wait_max = self.settings.max_wait * self.scale
+        origin = at(self.occupancy.paths[agent], t0)
+        seen: set[tuple[int, Cell]] = set()
+        for t in range(t0, end + 2 * radius + wait_max + 1):
+            for cell in self._diamond(origin, radius):
+                for other in self.occupancy.cells.get((cell, t), ()):
+                    if other != agent:
+                        seen.add((other, cell))
+                parked = self.occupancy.resting.get(cell)
+                if parked is not None and parked[0] != agent and t >= parked[1]:
+                    seen.add((parked[0], cell))
+        occupied = self.ledger.disclose(agent, "occupancy", [(o, r, c, -1) for o, (r, c) in sorted(seen)])
+        actor = self.agents[agent]
+        for route in actor.parking_routes(t0, occupied, radius):
+            for wait in range(wait_max + 1):
+                candidate = actor.yield_plan(t0, route, wait)
+                if self._sound(agent, candidate, t0, end):
+                    self._commit(agent, candidate)
+                    return True
+        return False
+
+    def _try_static(self, agent: int, conflict: Conflict, memo: dict[str, Any]) -> bool:
+        """S4.1: replan the window with the conflict cells forbidden."""
+        disclosure, forever = self._static_disclosure(agent, conflict, memo)
+        t0, end = self._rewind(conflict.time), self._window_end(conflict.time)
+        for to_goal in ((True,) if forever else (False, True)):
+            alert = Alert(conflict.time, t0, end, to_goal, disclosure, forever)
+            if self._attempt(agent, alert, t0, end):
+                return True
+        return False
+
+    def _try_dynamic(self, agent: int, conflict: Conflict, memo: dict[str, Any]) -> bool:
+        """S4.2: also give the agent short sub-paths of the agents it collides with."""
+        static, forever = self._static_disclosure(agent, conflict, memo)
+        t0, end = self._rewind(conflict.time), self._window_end(conflict.time)
+        shown: dict[int, Any] = memo.setdefault("shown", {})
+        involved = {a for a in conflict.agents if a != agent}
+        for _ in range(self.settings.dynamic_rounds * self.scale):
+            reach = end + self.settings.rewind * self.scale
+            for other in sorted(involved - set(shown)):
+                path = self.occupancy.paths[other]
+                items = [(other, *at(path, t), t) for t in range(t0, reach + 1)]
+                shown[other] = self.ledger.disclose(agent, "dynamic-subpath", items)
+            hits: set[int] = set()
+            for to_goal in ((True,) if forever else (False, True)):
+                alert = Alert(conflict.time, t0, end, to_goal, static, forever, tuple(shown.values()))
+                candidate = self.agents[agent].replan(alert, self.deadline)
+                if candidate is None:
+                    continue
+                clash = self.occupancy.clashes(agent, candidate, t0, self._check_end(agent, candidate, end))
+                if not clash:
+                    self._commit(agent, candidate)
+                    return True
+                hits |= clash
+            memo["hits"] = hits
+            fresh = hits - set(shown)
+            if not fresh:
+                return False
+            involved |= fresh
+        return False
+
+    def _try_joint(self, agent: int, conflict: Conflict, memo: dict[str, Any]) -> bool:
+        """S4.3: joint A* for a few coupled agents over a short window."""
+        members = [agent] + [a for a in conflict.agents if a != agent]
+        for extra in sorted(memo.get("hits", ())):
+            if extra not in members and len(members) < self.settings.joint_agents + self.scale - 1:
+                members.append(extra)
+        members = [m for m in members if m not in self.deferred]
+        half = self.settings.joint_window * self.scale
+        t0, end = max(0, conflict.time - half), conflict.time + half
+        paths = self.occupancy.paths
+        starts = [at(paths[m], t0) for m in members]
+        parks = [end >= rest_time(paths[m]) for m in members]
+        targets = [self.instance.goals[m] if park else paths[m][end] for m, park in zip(members, parks)]
+        spots = [at(paths[m], t) for m in members for t in range(t0, end + 1)]
+        margin = 2
+        box = (min(r for r, _ in spots) - margin, min(c for _, c in spots) - margin,
+               max(r for r, _ in spots) + margin, max(c for _, c in spots) + margin)  # fmt: skip
+        allowed = {r * self.grid.width + c for r in range(max(box[0], 0), min(box[2], self.grid.height - 1) + 1)
+                   for c in range(max(box[1], 0), min(box[3], self.grid.width - 1) + 1) if self.grid.free[r, c]}  # fmt: skip
+        limit = end + half
+        table = ReservationTable(self.grid)
+        items = []
+        for other, path in enumerate(paths):
+            if other in members:
+                continue
+            previous = None
+            for t in range(t0, limit + 1):
+                cell = at(path, t)
+                if cell[0] * self.grid.width + cell[1] in allowed:
+                    items.append((other, cell[0], cell[1], t))
+                    table.block_vertex(cell, t)
+                    if previous is not None and previous != cell:
+                        table.block_edge(cell, previous, t - 1)
+                previous = cell
+        for m, s, g in zip(members[1:], starts[1:], targets[1:]):
+            items += [(m, s[0], s[1], t0), (m, g[0], g[1], end)]
+        self.ledger.disclose(agent, "joint-window", items)
+        segments = joint_astar(self.grid, starts, targets, t0, table, allowed, limit,
+                               self.settings.joint_expansions * self.scale, self.deadline)  # fmt: skip
+        if segments is None:
+            return False
+        old = {m: paths[m] for m in members}
+        proposals = {}
+        for m, segment, park in zip(members, segments, parks):
+            prefix = [at(old[m], t) for t in range(t0)]
+            proposals[m] = prefix + segment + ([] if park else old[m][end + 1 :])
+        for m, proposal in proposals.items():
+            self.occupancy.replace(m, proposal)
+        if all(not self.occupancy.clashes(m, p, t0, self._check_end(m, p, end, old[m])) for m, p in proposals.items()):
+            for m, proposal in proposals.items():
+                self._commit(m, proposal)
+            return True
+        for m, path in old.items():
+            self.occupancy.replace(m, path)
+        return False
+
+    # --- helpers ---------------------------------------------------------------------------
+
+    def _static_disclosure(self, agent: int, conflict: Conflict, memo: dict[str, Any]) -> tuple[Any, bool]:
+        """The conflict cells as one static constraint each (one IU per cell), disclosed once per conflict."""
+        forever = conflict.kind == "target" and conflict.resting != agent
+        if "static" not in memo:
+            other = next(a for a in conflict.agents if a != agent)
+            cells = conflict.cells
+            if conflict.kind == "edge":
+                mine = at(self.occupancy.paths[agent], conflict.time)
+                cells = tuple(sorted(cells, key=lambda c: c != mine))  # both cells of the swap
+            memo["static"] = self.ledger.disclose(agent, "static-cells", [(other, r, c, -1) for r, c in cells])
+        return memo["static"], forever
+
+    def _attempt(self, agent: int, alert: Alert, t0: int, end: int) -> bool:
+        candidate = self.agents[agent].replan(alert, self.deadline)
+        if candidate is not None and self._sound(agent, candidate, t0, end):
+            self._commit(agent, candidate)
+            return True
+        return False
+
+    def _check_end(self, agent: int, candidate: list[Cell], end: int, old: list[Cell] | None = None) -> int:
+        """Re-simulation reaches past the window by the delay the repair adds, plus the rewind."""
+        before = old if old is not None else self.occupancy.paths[agent]
+        return end + max(0, len(candidate) - len(before)) + self.settings.rewind * self.scale
+
+    def _sound(self, agent: int, candidate: list[Cell], t0: int, end: int) -> bool:
+        return not self.occupancy.clashes(agent, candidate, t0, self._check_end(agent, candidate, end))
+
+    def _commit(self, agent: int, path: list[Cell], count: bool = True) -> None:
+        self.occupancy.replace(agent, path)
+        self.agents[agent].view.plan = list(path)
+        if count:
+            self.repairs[agent] += 1
+            self.stats["repairs"] += 1
+
+    def _defer(self, agent: int) -> None:
+        self.deferred.add(agent)
+        self.stats["deferred"] += 1
+        self._commit(agent, [self.instance.starts[agent]], count=False)
+
+    def _rewind(self, t: int) -> int:
+        return max(0, t - self.settings.rewind * self.scale)
+
+    def _window_end(self, t: int) -> int:
+        return t + self.settings.window * self.scale
+
+    def _diamond(self, origin: Cell, radius: int) -> list[Cell]:
+        r0, c0 = origin
+        return [(r0 + dr, c0 + dc) for dr in range(-radius, radius + 1) for dc in range(-radius + abs(dr), radius - abs(dr) + 1)
+                if self.grid.is_free((r0 + dr, c0 + dc))]  # fmt: skip
+
+    @staticmethod
+    def _manhattan(a: Cell, b: Cell) -> int:
+        return abs(a[0] - b[0]) + abs(a[1] - b[1])

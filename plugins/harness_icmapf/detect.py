@@ -1,0 +1,117 @@
+"""S2, centralized detection: every vertex and edge conflict of the submitted
+plans under stay-at-target, in time linear in the total path length.
+
+This is the coordinator's tool; agents never see it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Sequence
+
+from harness.model import Cell
+
+
+@dataclass(frozen=True)
+class Conflict:
+    """``time`` is the vertex conflict's timestep, or the departure time of a swap."""
+
+    time: int
+    kind: str  # "vertex", "edge", or "target" (one agent is resting at its goal)
+    cells: tuple[Cell, ...]  # the conflict set Δc
+    agents: tuple[int, int]
+    resting: int | None = None  # for "target": the agent resting at its goal
+
+
+def rest_time(path: Sequence[Cell]) -> int:
+    """First timestep from which the agent never moves again."""
+    t = len(path) - 1
+    while t > 0 and path[t - 1] == path[-1]:
+        t -= 1
+    return t
+
+
+def at(path: Sequence[Cell], t: int) -> Cell:
+    return path[t] if t < len(path) else path[-1]
+
+
+def detect(paths: Sequence[Sequence[Cell]]) -> list[Conflict]:
+    """All conflicts, earliest first. One pass over each path's moving part plus
+    a table of resting agents: O(sum of path lengths)."""
+    rests = [rest_time(p) for p in paths]
+    resting: dict[Cell, tuple[int, int]] = {p[-1]: (a, rests[a]) for a, p in enumerate(paths)}
+    occupied: dict[tuple[Cell, int], int] = {}
+    moves: dict[tuple[int, Cell, Cell], int] = {}
+    found: list[Conflict] = []
+    for agent, path in enumerate(paths):
+        for t in range(rests[agent]):
+            cell = path[t]
+            other = occupied.setdefault((cell, t), agent)
+            if other != agent:
+                found.append(Conflict(t, "vertex", (cell,), (other, agent)))
+            parked = resting.get(cell)
+            if parked is not None and parked[0] != agent and t >= parked[1]:
+                found.append(Conflict(t, "target", (cell,), (parked[0], agent), parked[0]))
+            following = path[t + 1]
+            if following != cell:
+                other = moves.get((t, following, cell))
+                if other is not None:
+                    found.append(Conflict(t, "edge", (cell, following), (other, agent)))
+                moves[(t, cell, following)] = agent
+    found.sort(key=lambda c: (c.time, c.agents))
+    return found
+
+
+class Occupancy:
+    """Where every agent is when, for re-simulating one agent's candidate plan
+    against all the others (the coordinator's soundness check)."""
+
+    def __init__(self, paths: Sequence[Sequence[Cell]]) -> None:
+        self.paths = [list(p) for p in paths]
+        self.cells: dict[tuple[Cell, int], set[int]] = {}
+        self.moves: dict[tuple[int, Cell, Cell], set[int]] = {}
+        self.resting: dict[Cell, tuple[int, int]] = {}
+        for agent, path in enumerate(self.paths):
+            self._add(agent, path)
+
+    def _add(self, agent: int, path: list[Cell]) -> None:
+        rest = rest_time(path)
+        for t in range(rest):
+            self.cells.setdefault((path[t], t), set()).add(agent)
+            if path[t + 1] != path[t]:
+                self.moves.setdefault((t, path[t], path[t + 1]), set()).add(agent)
+        self.resting[path[-1]] = (agent, rest)
+
+    def _remove(self, agent: int, path: list[Cell]) -> None:
+        rest = rest_time(path)
+        for t in range(rest):
+            self.cells[(path[t], t)].discard(agent)
+            if path[t + 1] != path[t]:
+                self.moves[(t, path[t], path[t + 1])].discard(agent)
+        if self.resting.get(path[-1], (None,))[0] == agent:
+            del self.resting[path[-1]]
+
+    def replace(self, agent: int, path: list[Cell]) -> None:
+        self._remove(agent, self.paths[agent])
+        self.paths[agent] = list(path)
+        self._add(agent, self.paths[agent])
+
+    def clashes(self, agent: int, path: Sequence[Cell], first: int, last: int,
+                ignore: frozenset[int] = frozenset()) -> set[int]:  # fmt: skip
+        """Agents (other than ``agent`` and ``ignore``) that ``path`` collides with
+        at a timestep in ``first..last``."""
+        hit: set[int] = set()
+        skip = ignore | {agent}
+        rest = rest_time(path)
+        for t in range(first, last + 1):
+            cell = at(path, t)
+            hit |= self.cells.get((cell, t), set()) - skip
+            parked = self.resting.get(cell)
+            if parked is not None and parked[0] not in skip and t >= parked[1]:
+                hit.add(parked[0])
+            if t < rest and path[t + 1] != cell:
+                hit |= self.moves.get((t, path[t + 1], cell), set()) - skip
+        return hit
+
+    def position(self, agent: int, t: int) -> Cell:
+        return at(self.paths[agent], t)

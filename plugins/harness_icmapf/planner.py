@@ -1,0 +1,44 @@
+"""The default single-agent planner: the core's space-time A*."""
+
+from __future__ import annotations
+
+from harness import PlanRequest, Planner
+from harness.model import Cell, GridMap
+from harness.search import ReservationTable, space_time_astar
+
+
+def reservations(grid: GridMap, request: PlanRequest) -> ReservationTable:
+    """A request's constraints as the search library's reservation table."""
+    table = ReservationTable(grid)
+    for cell, first, last in request.forbidden:
+        if last is None:
+            table.block_from(cell, first)
+        else:
+            table.block_window(cell, first, last)
+    for subpath in request.moving:
+        for index, (cell, t) in enumerate(subpath):
+            table.block_vertex(cell, t)
+            if index:
+                before, t_before = subpath[index - 1]
+                if t_before == t - 1 and before != cell:
+                    table.block_edge(cell, before, t - 1)  # no swapping with it
+    return table
+
+
+def region_cells(grid: GridMap, region: tuple[int, int, int, int] | None) -> set[int] | None:
+    if region is None:
+        return None
+    r0, c0, r1, c1 = region
+    return {r * grid.width + c for r in range(max(r0, 0), min(r1, grid.height - 1) + 1)
+            for c in range(max(c0, 0), min(c1, grid.width - 1) + 1)}  # fmt: skip
+
+
+class SpaceTimeAStar(Planner):
+    name = "st-astar"
+
+    def plan(self, grid: GridMap, request: PlanRequest, deadline: float | None) -> list[Cell] | None:
+        return space_time_astar(
+            grid, request.start, request.target, reservations(grid, request), start_time=request.start_time,
+            park=request.park, max_time=request.max_time, deadline=deadline,
+            allowed=region_cells(grid, request.region),
+        )  # fmt: skip
