@@ -29,6 +29,7 @@ class ICMAPF(Solver):
         "window": Parameter(3, "timesteps after the conflict the window ends (the sub-goal t_{j+r})"),
         "parking_radius": Parameter(2, "S4.0: moves to the farthest parking cell considered (paper: 1 to 3)"),
         "max_wait": Parameter(8, "S4.0: longest wait at a parking cell"),
+        "static_rounds": Parameter(3, "S4.1: rounds of adding the cells a candidate still collides on"),
         "dynamic_rounds": Parameter(3, "S4.2: rounds of sharing sub-paths of the agents a candidate still hits"),
         "joint_agents": Parameter(3, "S4.3: most agents planned jointly"),
         "joint_window": Parameter(4, "S4.3: half-width of the joint window, in timesteps"),
@@ -49,7 +50,7 @@ class ICMAPF(Solver):
 
             raise HarnessError(f"--param tiers={p['tiers']}: tiers are {', '.join(TIERS)}")
         return Settings(p["policy"], p["rewind"], p["window"], p["parking_radius"], p["max_wait"],
-                        p["dynamic_rounds"], p["joint_agents"], p["joint_window"], p["joint_expansions"],
+                        p["static_rounds"], p["dynamic_rounds"], p["joint_agents"], p["joint_window"], p["joint_expansions"],
                         p["repairs_per_agent"], p["phases"], tiers, p["try_other"])  # fmt: skip
 
     def solve(self, instance: Instance, context: SolveContext) -> SolverOutput:

@@ -73,8 +73,9 @@ class Agent:
         target = v.goal if to_goal else v.plan[alert.window_end]
         forbidden: tuple[tuple[Cell, int, int | None], ...] = ()
         if alert.static is not None:
-            last = None if alert.forever else alert.window_end
-            forbidden = tuple(((r, c), t0, last) for r, c, _ in alert.static.cells())
+            # A cell's own time, when it has one, says until when to avoid it.
+            forbidden = tuple(((r, c), t0, None if alert.forever else (t if t >= 0 else alert.window_end))
+                              for r, c, t in alert.static.cells())  # fmt: skip
         moving = tuple(tuple(((r, c), t) for r, c, t in d.cells()) for d in alert.dynamic)
         request = PlanRequest(start, t0, target, park=to_goal, forbidden=forbidden, moving=moving)
         segment = self.planner.plan(v.grid, request, deadline)

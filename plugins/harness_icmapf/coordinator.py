@@ -34,6 +34,7 @@ class Settings:
     window: int
     parking_radius: int
     max_wait: int
+    static_rounds: int
     dynamic_rounds: int
     joint_agents: int
     joint_window: int
@@ -57,7 +58,8 @@ class Coordinator:
         self.scale = 1
         self.repairs: Counter[int] = Counter()
         self.resolved: Counter[str] = Counter()
-        stats.update(resolved_by_tier=self.resolved, deferred=0, phases=0, repairs=0, iterations=0)
+        self.attempts: Counter[str] = Counter()
+        stats.update(resolved_by_tier=self.resolved, attempts_by_tier=self.attempts, deferred=0, phases=0, repairs=0, iterations=0)
 
     # --- the pipeline ----------------------------------------------------------------
 
@@ -127,6 +129,7 @@ class Coordinator:
                 if tier == "yield":
                     anchored = [a for a in movable if self._anchored(a, conflict.time)]
                     actor = anchored[0] if anchored and agent == chosen else agent
+                self.attempts[tier] += 1
                 if getattr(self, f"_try_{tier}")(actor, conflict, memo):
                     self.resolved[tier] += 1
                     return None
@@ -158,15 +161,15 @@ class Coordinator:
         radius = self.settings.parking_radius * self.scale
         wait_max = self.settings.max_wait * self.scale
         origin = at(self.occupancy.paths[agent], t0)
+        # Immediate local occupancy: which nearby cells other agents stand on at t0.
         seen: set[tuple[int, Cell]] = set()
-        for t in range(t0, end + 2 * radius + wait_max + 1):
-            for cell in self._diamond(origin, radius):
-                for other in self.occupancy.cells.get((cell, t), ()):
-                    if other != agent:
-                        seen.add((other, cell))
-                parked = self.occupancy.resting.get(cell)
-                if parked is not None and parked[0] != agent and t >= parked[1]:
-                    seen.add((parked[0], cell))
+        for cell in self._diamond(origin, radius):
+            for other in self.occupancy.cells.get((cell, t0), ()):
+                if other != agent:
+                    seen.add((other, cell))
+            parked = self.occupancy.resting.get(cell)
+            if parked is not None and parked[0] != agent and t0 >= parked[1]:
+                seen.add((parked[0], cell))
         occupied = self.ledger.disclose(agent, "occupancy", [(o, r, c, -1) for o, (r, c) in sorted(seen)])
         actor = self.agents[agent]
         for route in actor.parking_routes(t0, occupied, radius):
@@ -178,30 +181,62 @@ class Coordinator:
         return False
 
     def _try_static(self, agent: int, conflict: Conflict, memo: dict[str, Any]) -> bool:
-        """S4.1: replan the window with the conflict cells forbidden."""
+        """S4.1: replan the window with the conflict cells forbidden.
+
+        When a candidate still collides inside the window, the cells it collides
+        on are forbidden too (one IU each) and it replans, up to
+        ``static_rounds`` times: cell-level constraints only, never a path."""
         disclosure, forever = self._static_disclosure(agent, conflict, memo)
         t0, end = self._rewind(conflict.time), self._window_end(conflict.time)
-        for to_goal in ((True,) if forever else (False, True)):
-            alert = Alert(conflict.time, t0, end, to_goal, disclosure, forever)
-            if self._attempt(agent, alert, t0, end):
-                return True
+        cells = memo.setdefault("static_cells", [disclosure])
+        known = {(r, c) for d in cells for r, c, _ in d.cells()}
+        for _ in range(self.settings.static_rounds * self.scale):
+            points: list[tuple[int, Cell, int]] = []
+            for to_goal in ((True,) if forever else (False, True)):
+                alert = Alert(conflict.time, t0, end, to_goal, _merged(cells), forever)
+                candidate = self.agents[agent].replan(alert, self.deadline)
+                if candidate is None:
+                    continue
+                found = self.occupancy.collisions(agent, candidate, t0, self._check_end(agent, candidate, end))
+                if not found:
+                    self._commit(agent, candidate)
+                    return True
+                points += found
+            fresh: dict[Cell, tuple[int, int]] = {}
+            for t, cell, other in sorted(points):
+                if cell not in known:
+                    fresh[cell] = (other, max(t + 1, fresh.get(cell, (0, 0))[1]))
+            if not fresh:
+                return False
+            # Each cell to avoid until just after the collision seen there: one IU per cell.
+            items = [(o, r, c, last) for (r, c), (o, last) in sorted(fresh.items())]
+            cells.append(self.ledger.disclose(agent, "static-cells", items))
+            known |= set(fresh)
         return False
 
     def _try_dynamic(self, agent: int, conflict: Conflict, memo: dict[str, Any]) -> bool:
-        """S4.2: also give the agent short sub-paths of the agents it collides with."""
+        """S4.2: also give the agent short sub-paths of the agents it collides with.
+
+        Each round shares the sub-paths of the agents the last candidate still
+        hit, and reaches a window further ahead; only timesteps not shared
+        before are disclosed (and counted) again."""
         static, forever = self._static_disclosure(agent, conflict, memo)
         t0, end = self._rewind(conflict.time), self._window_end(conflict.time)
-        shown: dict[int, Any] = memo.setdefault("shown", {})
+        shown: dict[int, int] = memo.setdefault("shown_until", {})
+        sent: list[Any] = memo.setdefault("subpaths", [])
         involved = {a for a in conflict.agents if a != agent}
+        reach = end + self.settings.rewind * self.scale
         for _ in range(self.settings.dynamic_rounds * self.scale):
-            reach = end + self.settings.rewind * self.scale
-            for other in sorted(involved - set(shown)):
-                path = self.occupancy.paths[other]
-                items = [(other, *at(path, t), t) for t in range(t0, reach + 1)]
-                shown[other] = self.ledger.disclose(agent, "dynamic-subpath", items)
+            for other in sorted(involved):
+                first = shown.get(other, t0 - 1) + 1
+                if first <= reach:
+                    path = self.occupancy.paths[other]
+                    items = [(other, *at(path, t), t) for t in range(first, reach + 1)]
+                    sent.append(self.ledger.disclose(agent, "dynamic-subpath", items))
+                    shown[other] = reach
             hits: set[int] = set()
             for to_goal in ((True,) if forever else (False, True)):
-                alert = Alert(conflict.time, t0, end, to_goal, static, forever, tuple(shown.values()))
+                alert = Alert(conflict.time, t0, end, to_goal, static, forever, tuple(sent))
                 candidate = self.agents[agent].replan(alert, self.deadline)
                 if candidate is None:
                     continue
@@ -211,10 +246,10 @@ class Coordinator:
                     return True
                 hits |= clash
             memo["hits"] = hits
-            fresh = hits - set(shown)
-            if not fresh:
-                return False
-            involved |= fresh
+            if not hits:
+                return False  # no path at all under what it knows: more sharing will not help
+            involved |= hits
+            reach += self.settings.window * self.scale
         return False
 
     def _try_joint(self, agent: int, conflict: Conflict, memo: dict[str, Any]) -> bool:
@@ -287,13 +322,6 @@ class Coordinator:
             memo["static"] = self.ledger.disclose(agent, "static-cells", [(other, r, c, -1) for r, c in cells])
         return memo["static"], forever
 
-    def _attempt(self, agent: int, alert: Alert, t0: int, end: int) -> bool:
-        candidate = self.agents[agent].replan(alert, self.deadline)
-        if candidate is not None and self._sound(agent, candidate, t0, end):
-            self._commit(agent, candidate)
-            return True
-        return False
-
     def _check_end(self, agent: int, candidate: list[Cell], end: int, old: list[Cell] | None = None) -> int:
         """Re-simulation reaches past the window by the delay the repair adds, plus the rewind."""
         before = old if old is not None else self.occupancy.paths[agent]
@@ -328,3 +356,15 @@ class Coordinator:
     @staticmethod
     def _manhattan(a: Cell, b: Cell) -> int:
         return abs(a[0] - b[0]) + abs(a[1] - b[1])
+
+
+def _merged(disclosures: list[Any]) -> Any:
+    """One view of several static disclosures: the agent avoids all their cells."""
+    if len(disclosures) == 1:
+        return disclosures[0]
+    import numpy as np
+
+    from harness import Disclosure
+
+    first = disclosures[0]
+    return Disclosure(first.recipient, first.kind, np.concatenate([d.items for d in disclosures]))

@@ -100,18 +100,28 @@ class Occupancy:
                 ignore: frozenset[int] = frozenset()) -> set[int]:  # fmt: skip
         """Agents (other than ``agent`` and ``ignore``) that ``path`` collides with
         at a timestep in ``first..last``."""
-        hit: set[int] = set()
+        return {other for _, _, other in self.collisions(agent, path, first, last, ignore)}
+
+    def collisions(self, agent: int, path: Sequence[Cell], first: int, last: int,
+                   ignore: frozenset[int] = frozenset()) -> list[tuple[int, Cell, int]]:  # fmt: skip
+        """``(t, cell, other)`` for every collision of ``path`` in ``first..last``
+        (for a swap, the cell ``path`` moves into)."""
+        found: list[tuple[int, Cell, int]] = []
         skip = ignore | {agent}
         rest = rest_time(path)
         for t in range(first, last + 1):
             cell = at(path, t)
-            hit |= self.cells.get((cell, t), set()) - skip
+            for other in self.cells.get((cell, t), ()):
+                if other not in skip:
+                    found.append((t, cell, other))
             parked = self.resting.get(cell)
             if parked is not None and parked[0] not in skip and t >= parked[1]:
-                hit.add(parked[0])
+                found.append((t, cell, parked[0]))
             if t < rest and path[t + 1] != cell:
-                hit |= self.moves.get((t, path[t + 1], cell), set()) - skip
-        return hit
+                for other in self.moves.get((t, path[t + 1], cell), ()):
+                    if other not in skip:
+                        found.append((t, path[t + 1], other))
+        return found
 
     def position(self, agent: int, t: int) -> Cell:
         return at(self.paths[agent], t)
