@@ -38,6 +38,8 @@ class ICMAPF(Solver):
         "phases": Parameter(2, "phases: deferred agents are reintroduced in the next one, limits relaxed"),
         "tiers": Parameter("yield,static,dynamic,joint", "tiers in the order tried (a subset may be given)"),
         "try_other": Parameter(True, "if every tier fails for the selected agent, try them for the other one"),
+        "reenter": Parameter("start", "deferred agents re-enter at time 0 ('start') or once the others are done ('after')",
+                             choices=("start", "after")),
         "planner": Parameter("st-astar", "single-agent planner used by S1 and S4 (see `harness plugins`)"),
     }
 
@@ -51,7 +53,7 @@ class ICMAPF(Solver):
             raise HarnessError(f"--param tiers={p['tiers']}: tiers are {', '.join(TIERS)}")
         return Settings(p["policy"], p["rewind"], p["window"], p["parking_radius"], p["max_wait"],
                         p["static_rounds"], p["dynamic_rounds"], p["joint_agents"], p["joint_window"], p["joint_expansions"],
-                        p["repairs_per_agent"], p["phases"], tiers, p["try_other"])  # fmt: skip
+                        p["repairs_per_agent"], p["phases"], tiers, p["try_other"], p["reenter"])  # fmt: skip
 
     def solve(self, instance: Instance, context: SolveContext) -> SolverOutput:
         proof = obvious_infeasibility(instance)

@@ -43,6 +43,7 @@ class Settings:
     phases: int
     tiers: tuple[str, ...]
     try_other: bool
+    reenter: str
 
 
 class Coordinator:
@@ -104,7 +105,7 @@ class Coordinator:
     def _reintroduce(self) -> None:
         """Phase 2+: deferred agents wait at their starts until the others are done, then plan alone."""
         others = [p for a, p in enumerate(self.occupancy.paths) if a not in self.deferred]
-        begin = max((rest_time(p) for p in others), default=0)
+        begin = 0 if self.settings.reenter == "start" else max((rest_time(p) for p in others), default=0)
         for agent in sorted(self.deferred):
             path = self.agents[agent].plan_alone(begin, self.deadline)
             if path is not None:
