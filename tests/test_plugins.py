@@ -102,6 +102,29 @@ def test_register_datasets(registered, tmp_path: Path) -> None:  # type: ignore[
     assert [(r["map"], r["seed"], r["status"]) for r in runs] == [("strip", s, "solved") for s in (0, 1, 2)]
 
 
+def test_register_planners(registered) -> None:  # type: ignore[no-untyped-def]
+    from harness import PlanRequest, Planner
+    from harness_icmapf import ICMAPF
+
+    calls: list[PlanRequest] = []
+
+    class Recording(Planner):
+        name = "recording"
+
+        def plan(self, grid, request, deadline):  # type: ignore[no-untyped-def]
+            calls.append(request)
+            return plugins.get_planner("st-astar")().plan(grid, request, deadline)
+
+    registered(SimpleNamespace(register_planners=hookimpl(lambda register: register(Recording))), "recording")
+    assert set(plugins.planners()) == {"st-astar", "recording"}
+    from harness import InformationLedger, SolveContext
+    from helpers import grid, instance
+
+    inst = instance(grid("....."), [(0, 0)], [(0, 4)])
+    output = ICMAPF(planner="recording").solve(inst, SolveContext(1e18, 5, 0, InformationLedger(1)))
+    assert output.status == "solved" and [(c.start, c.target) for c in calls] == [((0, 0), (0, 4))]
+
+
 def test_register_commands(registered) -> None:  # type: ignore[no-untyped-def]
     def register_commands(cli: click.Group) -> None:
         @cli.command("hello")
@@ -183,8 +206,9 @@ def test_external_plugins_load_by_entry_point_and_the_variable_selects(tmp_path:
     assert everything["fake"]["provides"] == ["solver fake"] and everything["fake"]["hooks"] == ["register_solvers"]
     assert everything["broken"]["status"] == "unavailable: No module named 'surely_not_installed_torch'"
     assert everything["pp"]["builtin"] is True and everything["pp"]["provides"] == ["solver pp"]
-    assert set(_plugins_json(tmp_path, "")) == {"pp", "movingai", "ledger", "dry-run"}
-    assert set(_plugins_json(tmp_path, "fake")) == {"pp", "movingai", "ledger", "dry-run", "fake"}
+    builtin = {"pp", "icmapf", "movingai", "ledger", "dry-run"}
+    assert set(_plugins_json(tmp_path, "")) == builtin
+    assert set(_plugins_json(tmp_path, "fake")) == builtin | {"fake"}
 
 
 # --- meta-tests: the plugin surface stays honest --------------------------------
@@ -195,7 +219,7 @@ HOOKS = [name for name, f in inspect.getmembers(hookspecs, inspect.isfunction) i
 def test_every_hook_has_a_test_named_after_it() -> None:
     tests = (ROOT / "tests" / "test_plugins.py").read_text()
     assert HOOKS == ["register_commands", "register_datasets", "register_executors", "register_meters",
-                     "register_solvers"]  # fmt: skip
+                     "register_planners", "register_solvers"]  # fmt: skip
     for hook in HOOKS:
         assert f"def test_{hook}(" in tests
 
