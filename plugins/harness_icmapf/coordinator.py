@@ -255,17 +255,27 @@ class Coordinator:
 
     def _try_joint(self, agent: int, conflict: Conflict, memo: dict[str, Any]) -> bool:
         """S4.3: joint A* for a few coupled agents over a short window."""
-        members = [agent] + [a for a in conflict.agents if a != agent]
-        for extra in sorted(memo.get("hits", ())):
-            if extra not in members and len(members) < self.settings.joint_agents + self.scale - 1:
-                members.append(extra)
-        members = [m for m in members if m not in self.deferred]
         half = self.settings.joint_window * self.scale
         t0, end = max(0, conflict.time - half), conflict.time + half
         paths = self.occupancy.paths
+        members = [agent] + [a for a in conflict.agents if a != agent]
+        near = conflict.cells[0]
+        for extra in sorted(memo.get("hits", ())):  # agents the last repairs ran into, if close by
+            if extra not in members and len(members) < self.settings.joint_agents + self.scale - 1:
+                if self._manhattan(at(paths[extra], conflict.time), near) <= half:
+                    members.append(extra)
+        members = [m for m in members if m not in self.deferred]
         starts = [at(paths[m], t0) for m in members]
-        parks = [end >= rest_time(paths[m]) for m in members]
-        targets = [self.instance.goals[m] if park else paths[m][end] for m, park in zip(members, parks)]
+        rejoin: list[int | None] = []  # where each member picks its own plan up again (None: at its goal)
+        targets: list[Cell] = []
+        for m in members:
+            t = end  # back onto its plan at the window's end, or later if another member is there then
+            while t < rest_time(paths[m]) and paths[m][t] in targets:
+                t += 1
+            rejoin.append(None if t >= rest_time(paths[m]) else t)
+            targets.append(self.instance.goals[m] if rejoin[-1] is None else paths[m][t])
+        if len(set(targets)) < len(targets):
+            return False
         spots = [at(paths[m], t) for m in members for t in range(t0, end + 1)]
         margin = 2
         box = (min(r for r, _ in spots) - margin, min(c for _, c in spots) - margin,
@@ -296,9 +306,9 @@ class Coordinator:
             return False
         old = {m: paths[m] for m in members}
         proposals = {}
-        for m, segment, park in zip(members, segments, parks):
+        for m, segment, back in zip(members, segments, rejoin):
             prefix = [at(old[m], t) for t in range(t0)]
-            proposals[m] = prefix + segment + ([] if park else old[m][end + 1 :])
+            proposals[m] = prefix + segment + ([] if back is None else old[m][back + 1 :])
         for m, proposal in proposals.items():
             self.occupancy.replace(m, proposal)
         if all(not self.occupancy.clashes(m, p, t0, self._check_end(m, p, end, old[m])) for m, p in proposals.items()):

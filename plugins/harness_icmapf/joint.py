@@ -39,6 +39,8 @@ def joint_astar(
     def h(state: tuple[int, ...]) -> int:
         return max(dist[c] for dist, c in zip(heuristics, state))
 
+    size = len(starts)
+    pairs = [(a, b) for a in range(size) for b in range(a + 1, size)]
     counter = itertools.count()
     heap = [(start_time + h(source), next(counter), start_time, source)]
     parent: dict[tuple[int, tuple[int, ...]], tuple[int, tuple[int, ...]] | None] = {(start_time, source): None}
@@ -75,14 +77,14 @@ def joint_astar(
             options.append(moves)
         else:
             for combo in itertools.product(*options):
-                if len(set(combo)) < len(combo):
-                    continue  # two members in one cell
-                if any(combo[a] == state[b] and combo[b] == state[a] and a != b
-                       for a in range(len(combo)) for b in range(a + 1, len(combo))):  # fmt: skip
-                    continue  # two members swap
+                if len(set(combo)) < size or any(combo[a] == state[b] and combo[b] == state[a] for a, b in pairs):
+                    continue  # two members in one cell, or swapping
                 key = (nt, combo)
                 if key in parent:
                     continue
+                f = nt + h(combo)
+                if f > max_time:
+                    continue  # cannot reach the targets inside the window
                 parent[key] = (t, state)
-                heapq.heappush(heap, (nt + h(combo), next(counter), nt, combo))
+                heapq.heappush(heap, (f, next(counter), nt, combo))
     return None
