@@ -121,17 +121,14 @@ class Coordinator:
             return conflict.agents[0]
         chosen = self._select(movable, conflicts, conflict)
         order = [chosen] + ([a for a in movable if a != chosen] if self.settings.try_other else [])
-        for agent in order:
-            if self.repairs[agent] >= self.settings.repairs_per_agent * self.scale:
-                continue
-            memo: dict[str, Any] = {}
-            for tier in self.settings.tiers:
-                actor = agent
-                if tier == "yield":
-                    anchored = [a for a in movable if self._anchored(a, conflict.time)]
-                    actor = anchored[0] if anchored and agent == chosen else agent
+        order = [a for a in order if self.repairs[a] < self.settings.repairs_per_agent * self.scale]
+        memos: dict[int, dict[str, Any]] = {a: {} for a in order}
+        anchored = [a for a in movable if self._anchored(a, conflict.time)]
+        for tier in self.settings.tiers:  # a tier for both agents before the next, costlier tier
+            for agent in order:
+                actor = anchored[0] if tier == "yield" and anchored and agent == chosen else agent
                 self.attempts[tier] += 1
-                if getattr(self, f"_try_{tier}")(actor, conflict, memo):
+                if getattr(self, f"_try_{tier}")(actor, conflict, memos.setdefault(actor, {})):
                     self.resolved[tier] += 1
                     return None
         return chosen
