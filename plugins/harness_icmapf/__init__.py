@@ -27,6 +27,7 @@ class ICMAPF(Solver):
                             choices=("ffc", "farthest", "random")),
         "rewind": Parameter(3, "r: timesteps before the conflict the repair window starts"),
         "window": Parameter(3, "timesteps after the conflict the window ends (the sub-goal t_{j+r})"),
+        "lookahead": Parameter(3, "timesteps past a repair that re-simulation checks, and sub-paths reach"),
         "parking_radius": Parameter(2, "S4.0: moves to the farthest parking cell considered (paper: 1 to 3)"),
         "max_wait": Parameter(8, "S4.0: longest wait at a parking cell"),
         "static_rounds": Parameter(3, "S4.1: rounds of adding the cells a candidate still collides on"),
@@ -53,7 +54,7 @@ class ICMAPF(Solver):
             raise HarnessError(f"--param tiers={p['tiers']}: tiers are {', '.join(TIERS)}")
         return Settings(p["policy"], p["rewind"], p["window"], p["parking_radius"], p["max_wait"],
                         p["static_rounds"], p["dynamic_rounds"], p["joint_agents"], p["joint_window"], p["joint_expansions"],
-                        p["repairs_per_agent"], p["phases"], tiers, p["try_other"], p["reenter"])  # fmt: skip
+                        p["repairs_per_agent"], p["phases"], tiers, p["try_other"], p["reenter"], p["lookahead"])  # fmt: skip
 
     def solve(self, instance: Instance, context: SolveContext) -> SolverOutput:
         proof = obvious_infeasibility(instance)

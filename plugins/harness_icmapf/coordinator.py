@@ -44,6 +44,7 @@ class Settings:
     tiers: tuple[str, ...]
     try_other: bool
     reenter: str
+    lookahead: int
 
 
 class Coordinator:
@@ -223,7 +224,7 @@ class Coordinator:
         shown: dict[int, int] = memo.setdefault("shown_until", {})
         sent: list[Any] = memo.setdefault("subpaths", [])
         involved = {a for a in conflict.agents if a != agent}
-        reach = end + self.settings.rewind * self.scale
+        reach = end + self.settings.lookahead * self.scale
         for _ in range(self.settings.dynamic_rounds * self.scale):
             for other in sorted(involved):
                 first = shown.get(other, t0 - 1) + 1
@@ -333,7 +334,7 @@ class Coordinator:
     def _check_end(self, agent: int, candidate: list[Cell], end: int, old: list[Cell] | None = None) -> int:
         """Re-simulation reaches past the window by the delay the repair adds, plus the rewind."""
         before = old if old is not None else self.occupancy.paths[agent]
-        return end + max(0, len(candidate) - len(before)) + self.settings.rewind * self.scale
+        return end + max(0, len(candidate) - len(before)) + self.settings.lookahead * self.scale
 
     def _sound(self, agent: int, candidate: list[Cell], t0: int, end: int) -> bool:
         return not self.occupancy.clashes(agent, candidate, t0, self._check_end(agent, candidate, end))
