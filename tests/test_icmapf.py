@@ -72,6 +72,9 @@ def test_static_replanning_when_yield_cannot_help() -> None:
     assert any((1, 0) in p or (2, 0) in p or (1, 5) in p for p in output.paths)  # someone went round
 
 
+R3 = {"rewind": 3, "window": 3, "lookahead": 3}  # the window the hand counts below assume
+
+
 def corridor_swap(pocket_column: int):  # type: ignore[no-untyped-def]
     top = "@" * pocket_column + "." + "@" * (8 - pocket_column)
     return instance(grid(top, "........."), [(1, 0), (1, 8)], [(1, 8), (1, 0)])
@@ -82,7 +85,7 @@ def test_a_corridor_swap_with_a_far_pocket_needs_dynamic_sharing() -> None:
     # too far to yield, and forbidding cells is not enough; with agent 0's
     # sub-path, the other agent times its dodge into the pocket.
     inst = corridor_swap(3)
-    output, ledger, stats = solve(inst)
+    output, ledger, stats = solve(inst, **R3)
     assert output.status == "solved"
     assert dict(stats["resolved_by_tier"]) == {"dynamic": 1}
     assert by_kind(ledger)["dynamic-subpath"] > 0
@@ -119,7 +122,7 @@ def test_iu_counted_by_hand_on_the_corridor_swap() -> None:
     # Shortest plans meet at (1,4) at t=4: a vertex conflict. Rewind and window
     # are 3, so the alert covers t=1..7 and a sub-path reaches 3 further, t=1..10.
     inst = corridor_swap(3)
-    ledger = solve(inst)[1]
+    ledger = solve(inst, **R3)[1]
     static = [d for d in ledger if d.kind == "static-cells"]
     assert static[0].cells() == [(1, 4, -1)]  # the conflict cell: 1 IU
     (subpath,) = [d for d in ledger if d.kind == "dynamic-subpath"]

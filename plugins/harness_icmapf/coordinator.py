@@ -45,6 +45,8 @@ class Settings:
     try_other: bool
     reenter: str
     lookahead: int
+    joint_margin: int
+    joint_budget: int
 
 
 class Coordinator:
@@ -216,17 +218,18 @@ class Coordinator:
     def _try_dynamic(self, agent: int, conflict: Conflict, memo: dict[str, Any]) -> bool:
         """S4.2: also give the agent short sub-paths of the agents it collides with.
 
-        Each round shares the sub-paths of the agents the last candidate still
-        hit, and reaches a window further ahead; only timesteps not shared
-        before are disclosed (and counted) again."""
+        The first round shares the conflicting agent's sub-path; each further
+        round shares the sub-paths of the agents the last candidate hit, a
+        window further ahead. Only timesteps not shared before are disclosed
+        (and counted)."""
         static, forever = self._static_disclosure(agent, conflict, memo)
         t0, end = self._rewind(conflict.time), self._window_end(conflict.time)
         shown: dict[int, int] = memo.setdefault("shown_until", {})
         sent: list[Any] = memo.setdefault("subpaths", [])
-        involved = {a for a in conflict.agents if a != agent}
+        current = {a for a in conflict.agents if a != agent}
         reach = end + self.settings.lookahead * self.scale
         for _ in range(self.settings.dynamic_rounds * self.scale):
-            for other in sorted(involved):
+            for other in sorted(current):  # only the agents in the way now
                 first = shown.get(other, t0 - 1) + 1
                 if first <= reach:
                     path = self.occupancy.paths[other]
@@ -247,7 +250,7 @@ class Coordinator:
             memo["hits"] = hits
             if not hits:
                 return False  # no path at all under what it knows: more sharing will not help
-            involved |= hits
+            current = hits
             reach += self.settings.window * self.scale
         return False
 
@@ -275,7 +278,7 @@ class Coordinator:
         if len(set(targets)) < len(targets):
             return False
         spots = [at(paths[m], t) for m in members for t in range(t0, end + 1)]
-        margin = 2
+        margin = self.settings.joint_margin
         box = (min(r for r, _ in spots) - margin, min(c for _, c in spots) - margin,
                max(r for r, _ in spots) + margin, max(c for _, c in spots) + margin)  # fmt: skip
         allowed = {r * self.grid.width + c for r in range(max(box[0], 0), min(box[2], self.grid.height - 1) + 1)
@@ -297,6 +300,8 @@ class Coordinator:
                 previous = cell
         for m, s, g in zip(members[1:], starts[1:], targets[1:]):
             items += [(m, s[0], s[1], t0), (m, g[0], g[1], end)]
+        if len(items) > self.settings.joint_budget * self.scale:
+            return False  # too crowded for a small local problem: nothing is disclosed
         self.ledger.disclose(agent, "joint-window", items)
         segments = joint_astar(self.grid, starts, targets, t0, table, allowed, limit,
                                self.settings.joint_expansions * self.scale, self.deadline)  # fmt: skip
