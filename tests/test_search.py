@@ -213,3 +213,16 @@ def test_time_window_forbids_a_cell_for_its_whole_span() -> None:
     table.block_window((1, 1), 0, 9)
     path = space_time_astar(g, (0, 0), (0, 2), table)
     assert path is not None and len(path) - 1 == 7  # waits for (0,1) to open at t=6
+
+
+def test_salt_spreads_ties_without_losing_optimality() -> None:
+    g = grid(*["." * 8] * 8)
+    plain = space_time_astar(g, (0, 0), (7, 7))
+    assert plain is not None
+    routes = set()
+    for salt in range(20):
+        path = space_time_astar(g, (0, 0), (7, 7), salt=salt)
+        assert path is not None and len(path) == len(plain) == 15
+        assert all(g.adjacent(a, b) for a, b in zip(path, path[1:]))
+        routes.add(tuple(path))
+    assert len(routes) > 5  # many equally short routes, picked differently

@@ -106,6 +106,7 @@ def space_time_astar(
     max_time: int | None = None,
     deadline: float | None = None,
     allowed: set[int] | None = None,
+    salt: int | None = None,
 ) -> list[Cell] | None:
     """A shortest path (fewest timesteps) from ``start`` at ``start_time`` to ``goal``.
 
@@ -115,6 +116,8 @@ def space_time_astar(
     time-bounded constraint the problem is static, so states are merged).
     ``deadline`` is a ``time.monotonic()`` value; passing it raises
     ``DeadlineExceeded``. ``allowed`` (flat indices) confines the path to a region.
+    ``salt`` breaks ties between equally good cells pseudo-randomly instead of
+    by index, so agents with different salts spread over equally short routes.
     """
     table = reservations or ReservationTable(grid)
     width, cells = grid.width, grid.height * grid.width
@@ -136,10 +139,10 @@ def space_time_astar(
     parent: dict[int, int] = {}
     closed: set[int] = set()
     first_f = max(h[source], earliest_rest - start_time)
-    heap = [(start_time + first_f, -start_time, source, -1)]
+    heap = [(start_time + first_f, -start_time, 0, source, -1)]
     expansions = 0
     while heap:
-        _, neg_t, here, came_from = heapq.heappop(heap)
+        _, neg_t, _, here, came_from = heapq.heappop(heap)
         t = -neg_t
         key = (t if t < settle else settle) * cells + here
         if key in closed:
@@ -175,5 +178,6 @@ def space_time_astar(
             g_left = h[there]
             if earliest_rest - nt > g_left:
                 g_left = earliest_rest - nt
-            heapq.heappush(heap, (nt + g_left, -nt, there, state))
+            order = there if salt is None else ((there + 1) * 2654435761 ^ salt) & 0xFFFFFFFF
+            heapq.heappush(heap, (nt + g_left, -nt, order, there, state))
     return None

@@ -88,7 +88,7 @@ class Agent:
     def parking_routes(self, t0: int, occupied: Disclosure, radius: int) -> list[list[Cell]]:
         """S4.0: routes from the own position at ``t0`` to nearby parking cells,
         at most ``radius`` moves away, through cells the occupancy disclosure
-        leaves free; nearest first."""
+        leaves free; nearest first, starting with waiting where it stands."""
         v = self.view
         v.receive(occupied)
         blocked = {(r, c) for r, c, _ in occupied.cells()}
@@ -98,7 +98,9 @@ class Agent:
         routes = []
         while frontier:
             here, hops = frontier.popleft()
-            if here != origin:
+            if here == origin:
+                routes.append([origin])  # hold position: let the others pass first
+            else:
                 route = [here]
                 while parent[route[-1]] is not None:
                     route.append(parent[route[-1]])  # type: ignore[arg-type]

@@ -106,7 +106,7 @@ class Coordinator:
                 self._defer(chosen)
 
     def _reintroduce(self) -> None:
-        """Phase 2+: deferred agents wait at their starts until the others are done, then plan alone."""
+        """Phase 2+: deferred agents plan alone again, from time 0 or once the others are done (``reenter``)."""
         others = [p for a, p in enumerate(self.occupancy.paths) if a not in self.deferred]
         begin = 0 if self.settings.reenter == "start" else max((rest_time(p) for p in others), default=0)
         for agent in sorted(self.deferred):
@@ -128,8 +128,12 @@ class Coordinator:
         memos: dict[int, dict[str, Any]] = {a: {} for a in order}
         anchored = [a for a in movable if self._anchored(a, conflict.time)]
         for tier in self.settings.tiers:  # a tier for both agents before the next, costlier tier
+            tried: set[int] = set()
             for agent in order:
                 actor = anchored[0] if tier == "yield" and anchored and agent == chosen else agent
+                if actor in tried:
+                    continue
+                tried.add(actor)
                 self.attempts[tier] += 1
                 if getattr(self, f"_try_{tier}")(actor, conflict, memos.setdefault(actor, {})):
                     self.resolved[tier] += 1

@@ -34,11 +34,20 @@ def region_cells(grid: GridMap, region: tuple[int, int, int, int] | None) -> set
 
 
 class SpaceTimeAStar(Planner):
+    """Space-time A*; ties between equally short routes are broken by a salt
+    drawn from the agent's own start and goal, so that agents planning alone do
+    not all crowd onto the same one of many equal routes."""
+
     name = "st-astar"
 
     def plan(self, grid: GridMap, request: PlanRequest, deadline: float | None) -> list[Cell] | None:
         return space_time_astar(
             grid, request.start, request.target, reservations(grid, request), start_time=request.start_time,
             park=request.park, max_time=request.max_time, deadline=deadline,
-            allowed=region_cells(grid, request.region),
+            allowed=region_cells(grid, request.region), salt=_salt(request),
         )  # fmt: skip
+
+
+def _salt(request: PlanRequest) -> int:
+    (r0, c0), (r1, c1) = request.start, request.target
+    return ((r0 * 7919 + c0) * 104729 + r1 * 1299709 + c1) & 0xFFFFFFFF
