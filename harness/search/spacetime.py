@@ -178,6 +178,11 @@ def space_time_astar(
             g_left = h[there]
             if earliest_rest - nt > g_left:
                 g_left = earliest_rest - nt
-            order = there if salt is None else ((there + 1) * 2654435761 ^ salt) & 0xFFFFFFFF
+            if salt is None:
+                order = there
+            else:  # a cheap integer hash of (cell, salt)
+                order = ((there + 1) * 0x9E3779B1 + salt) & 0xFFFFFFFF
+                order = ((order ^ (order >> 15)) * 0x85EBCA77) & 0xFFFFFFFF
+                order ^= order >> 13
             heapq.heappush(heap, (nt + g_left, -nt, order, there, state))
     return None
