@@ -60,7 +60,7 @@ def test_generated_instances_on_the_builtin_dataset(tmp_path: Path) -> None:
 @pytest.mark.parametrize(
     "args, line",
     [
-        (["--solver", "nope"], "unknown solver 'nope' (available: icmapf, pp)"),
+        (["--solver", "nope"], "unknown solver 'nope' (available: cbs, icmapf, pp)"),
         (["--solver", "pp", "--map", "nowhere"], "unknown map 'nowhere' in dataset movingai (available: den312d, "
          "empty-16-16, random-32-32-20, random-64-64-20, room-32-32-4, warehouse-10-20-10-2-1)"),
         (["--solver", "pp", "--agents", "10:x"], "--agents '10:x': expected a list like 10,20,30 or 10:100:10"),

@@ -206,7 +206,7 @@ def test_external_plugins_load_by_entry_point_and_the_variable_selects(tmp_path:
     assert everything["fake"]["provides"] == ["solver fake"] and everything["fake"]["hooks"] == ["register_solvers"]
     assert everything["broken"]["status"] == "unavailable: No module named 'surely_not_installed_torch'"
     assert everything["pp"]["builtin"] is True and everything["pp"]["provides"] == ["solver pp"]
-    builtin = {"pp", "icmapf", "movingai", "ledger", "dry-run"}
+    builtin = {"pp", "icmapf", "cbs", "movingai", "ledger", "dry-run"}
     assert set(_plugins_json(tmp_path, "")) == builtin
     assert set(_plugins_json(tmp_path, "fake")) == builtin | {"fake"}
 

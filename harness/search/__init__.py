@@ -7,16 +7,22 @@ indices (``row * width + col``) so that the hot paths index plain lists.
 from __future__ import annotations
 
 from .astar import astar
+from .conflicts import Conflict, detect, rest_time
 from .distance import distance_map, distance_table
+from .mdd import mdd
 from .prioritized import plan_in_order
 from .spacetime import DeadlineExceeded, ReservationTable, space_time_astar
 
 __all__ = [
+    "Conflict",
     "DeadlineExceeded",
     "ReservationTable",
     "astar",
+    "detect",
     "distance_map",
     "distance_table",
+    "mdd",
     "plan_in_order",
+    "rest_time",
     "space_time_astar",
 ]

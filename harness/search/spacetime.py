@@ -107,6 +107,7 @@ def space_time_astar(
     deadline: float | None = None,
     allowed: set[int] | None = None,
     salt: int | None = None,
+    counters: dict[str, int] | None = None,
 ) -> list[Cell] | None:
     """A shortest path (fewest timesteps) from ``start`` at ``start_time`` to ``goal``.
 
@@ -118,6 +119,7 @@ def space_time_astar(
     ``DeadlineExceeded``. ``allowed`` (flat indices) confines the path to a region.
     ``salt`` breaks ties between equally good cells pseudo-randomly instead of
     by index, so agents with different salts spread over equally short routes.
+    ``counters["expansions"]`` is increased by the states expanded.
     """
     table = reservations or ReservationTable(grid)
     width, cells = grid.width, grid.height * grid.width
@@ -150,6 +152,8 @@ def space_time_astar(
         closed.add(key)
         parent[t * cells + here] = came_from
         if here == target and t >= earliest_rest:
+            if counters is not None:
+                counters["expansions"] = counters.get("expansions", 0) + expansions
             path = []
             state = t * cells + here
             while state >= 0:
@@ -185,4 +189,6 @@ def space_time_astar(
                 order = ((order ^ (order >> 15)) * 0x85EBCA77) & 0xFFFFFFFF
                 order ^= order >> 13
             heapq.heappush(heap, (nt + g_left, -nt, order, there, state))
+    if counters is not None:
+        counters["expansions"] = counters.get("expansions", 0) + expansions
     return None

@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 from harness import Disclosure, PlanRequest, Planner
 from harness.model import Cell, GridMap
 
-from .detect import at, rest_time
+from harness.search.conflicts import at, rest_time
 
 
 @dataclass

@@ -1,65 +1,15 @@
-"""S2, centralized detection: every vertex and edge conflict of the submitted
-plans under stay-at-target, in time linear in the total path length.
-
-This is the coordinator's tool; agents never see it.
-"""
+"""S2, centralized detection (the core's ``detect``) and the occupancy index the
+coordinator re-simulates repairs against. This is the coordinator's tool;
+agents never see it."""
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from typing import Sequence
 
 from harness.model import Cell
+from harness.search.conflicts import Conflict, at, detect, rest_time
 
-
-@dataclass(frozen=True)
-class Conflict:
-    """``time`` is the vertex conflict's timestep, or the departure time of a swap."""
-
-    time: int
-    kind: str  # "vertex", "edge", or "target" (one agent is resting at its goal)
-    cells: tuple[Cell, ...]  # the conflict set Δc
-    agents: tuple[int, int]
-    resting: int | None = None  # for "target": the agent resting at its goal
-
-
-def rest_time(path: Sequence[Cell]) -> int:
-    """First timestep from which the agent never moves again."""
-    t = len(path) - 1
-    while t > 0 and path[t - 1] == path[-1]:
-        t -= 1
-    return t
-
-
-def at(path: Sequence[Cell], t: int) -> Cell:
-    return path[t] if t < len(path) else path[-1]
-
-
-def detect(paths: Sequence[Sequence[Cell]]) -> list[Conflict]:
-    """All conflicts, earliest first. One pass over each path's moving part plus
-    a table of resting agents: O(sum of path lengths)."""
-    rests = [rest_time(p) for p in paths]
-    resting: dict[Cell, tuple[int, int]] = {p[-1]: (a, rests[a]) for a, p in enumerate(paths)}
-    occupied: dict[tuple[Cell, int], int] = {}
-    moves: dict[tuple[int, Cell, Cell], int] = {}
-    found: list[Conflict] = []
-    for agent, path in enumerate(paths):
-        for t in range(rests[agent]):
-            cell = path[t]
-            other = occupied.setdefault((cell, t), agent)
-            if other != agent:
-                found.append(Conflict(t, "vertex", (cell,), (other, agent)))
-            parked = resting.get(cell)
-            if parked is not None and parked[0] != agent and t >= parked[1]:
-                found.append(Conflict(t, "target", (cell,), (parked[0], agent), parked[0]))
-            following = path[t + 1]
-            if following != cell:
-                other = moves.get((t, following, cell))
-                if other is not None:
-                    found.append(Conflict(t, "edge", (cell, following), (other, agent)))
-                moves[(t, cell, following)] = agent
-    found.sort(key=lambda c: (c.time, c.agents))
-    return found
+__all__ = ["Conflict", "Occupancy", "at", "detect", "rest_time"]
 
 
 class Occupancy:

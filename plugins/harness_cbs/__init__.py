@@ -1,0 +1,51 @@
+"""Conflict-Based Search (``cbs``): the optimal, fully centralized reference.
+
+``variant=improved`` (default) adds MDD-based conflict prioritisation,
+bypassing and the CG heuristic; ``variant=basic`` is plain CBS as the paper
+describes it. Both handle target conflicts so that the result stays optimal
+under stay-at-target.
+"""
+
+from __future__ import annotations
+
+from typing import Callable
+
+from harness import Instance, Parameter, SolveContext, Solver, SolverOutput, hookimpl
+from harness.instances import obvious_infeasibility
+from harness.search import DeadlineExceeded
+
+from .search import CBS, NodeLimit
+
+__version__ = "0.1.0"
+
+
+class ConflictBasedSearch(Solver):
+    name = "cbs"
+    version = __version__
+    central = True
+    parameters = {
+        "variant": Parameter("improved", "'improved' (prioritised conflicts, bypass, CG heuristic) or 'basic'",
+                             choices=("improved", "basic")),
+        "max_nodes": Parameter(300_000, "constraint-tree nodes generated before giving up (bounds memory)"),
+    }
+
+    def solve(self, instance: Instance, context: SolveContext) -> SolverOutput:
+        proof = obvious_infeasibility(instance)
+        if proof:
+            return SolverOutput("infeasible", message=proof)
+        search = CBS(instance, context.ledger, context.deadline, context.stats,
+                     self.params["variant"] == "improved", self.params["max_nodes"])  # fmt: skip
+        try:
+            paths = search.solve()
+        except DeadlineExceeded:
+            return SolverOutput("timeout", message=f"deadline passed after {context.stats['hl_expanded']} nodes")
+        except NodeLimit:
+            return SolverOutput("timeout", message=f"constraint tree reached {self.params['max_nodes']} nodes")
+        if paths is None:
+            return SolverOutput("infeasible", message="the constraint tree was exhausted")
+        return SolverOutput.solved(paths)
+
+
+@hookimpl
+def register_solvers(register: Callable[[type[Solver]], None]) -> None:
+    register(ConflictBasedSearch)

@@ -1,0 +1,205 @@
+"""Conflict-Based Search (Sharon et al. 2015) for sum of costs under stay-at-target.
+
+The high level searches a tree of constraint sets; the low level is the core's
+space-time A*. Target conflicts (an agent walking through another's goal after
+that agent has arrived) branch as in Li et al. (2019): either the resting agent
+arrives later, or the other keeps off that goal from then on; the two branches
+cover every solution, so the search stays optimal. The improved variant adds
+conflict prioritisation through MDDs (cardinal, then semi-cardinal), bypassing,
+and the CG heuristic (minimum vertex cover of the cardinal conflict graph).
+"""
+
+from __future__ import annotations
+
+import heapq
+import itertools
+import time
+from dataclasses import dataclass
+from typing import Any
+
+from harness import InformationLedger, Instance
+from harness.model import Cell
+from harness.search import DeadlineExceeded, ReservationTable, mdd, space_time_astar
+from harness.search.conflicts import Conflict, at, detect, rest_time
+
+# A constraint: (kind, about, cell, t, to): "v" keep off cell at t; "e" do not
+# move cell -> to between t and t+1; "from" keep off cell from t on.
+Constraint = tuple[str, int, Cell, int, Cell | None]
+
+
+class NodeLimit(Exception):
+    """The constraint tree outgrew its bound."""
+
+
+@dataclass
+class Node:
+    constraints: tuple[tuple[Constraint, ...], ...]
+    paths: list[list[Cell]]
+    cost: int
+    conflicts: list[Conflict]
+    h: int = 0
+
+
+class CBS:
+    def __init__(self, instance: Instance, ledger: InformationLedger, deadline: float, stats: dict[str, Any],
+                 improved: bool, max_nodes: int) -> None:  # fmt: skip
+        self.instance, self.ledger, self.deadline, self.stats = instance, ledger, deadline, stats
+        self.improved, self.max_nodes = improved, max_nodes
+        self.counters: dict[str, int] = {"expansions": 0}
+        self._mdds: dict[tuple[int, tuple[Constraint, ...], int], list[set[Cell]] | None] = {}
+        stats.update(hl_expanded=0, hl_generated=0, ll_calls=0, bypasses=0,
+                     conflicts={"cardinal": 0, "semi-cardinal": 0, "non-cardinal": 0})  # fmt: skip
+
+    def solve(self) -> list[list[Cell]] | None:
+        n = self.instance.agents
+        empty: tuple[tuple[Constraint, ...], ...] = tuple(() for _ in range(n))
+        paths = []
+        for agent in range(n):
+            path = self._plan(agent, ())
+            if path is None:
+                return None
+            paths.append(path)
+        root = self._node(empty, paths)
+        counter = itertools.count()
+        heap = [(root.cost + root.h, len(root.conflicts), next(counter), root)]
+        while heap:
+            _, _, _, node = heapq.heappop(heap)
+            if time.monotonic() > self.deadline:
+                raise DeadlineExceeded
+            if not node.conflicts:
+                self.stats["ll_expansions"] = self.counters["expansions"]
+                return node.paths
+            self.stats["hl_expanded"] += 1
+            conflict = self._choose(node)
+            children = []
+            bypassed = False
+            for agent, constraint in self._branches(conflict):
+                constraints = list(node.constraints)
+                constraints[agent] = constraints[agent] + (constraint,)
+                path = self._plan(agent, constraints[agent])
+                if path is None:
+                    continue
+                paths = list(node.paths)
+                paths[agent] = path
+                child = self._node(tuple(constraints), paths)
+                if (self.improved and child.cost == node.cost and len(child.conflicts) < len(node.conflicts)):
+                    # Bypass: the same cost with fewer conflicts; keep it instead of branching.
+                    node.paths, node.conflicts = child.paths, child.conflicts
+                    self.stats["bypasses"] += 1
+                    bypassed = True
+                    break
+                children.append(child)
+            if bypassed:
+                node.h = self._heuristic(node) if self.improved else 0
+                heapq.heappush(heap, (node.cost + node.h, len(node.conflicts), next(counter), node))
+                continue
+            for child in children:
+                self.stats["hl_generated"] += 1
+                if self.stats["hl_generated"] > self.max_nodes:
+                    raise NodeLimit
+                heapq.heappush(heap, (child.cost + child.h, len(child.conflicts), next(counter), child))
+        self.stats["ll_expansions"] = self.counters["expansions"]
+        return None
+
+    # --- nodes and branching -----------------------------------------------------------------
+
+    def _node(self, constraints: tuple[tuple[Constraint, ...], ...], paths: list[list[Cell]]) -> Node:
+        node = Node(constraints, paths, sum(rest_time(p) for p in paths), detect(paths))
+        if self.improved and node.conflicts:
+            node.h = self._heuristic(node)
+        return node
+
+    @staticmethod
+    def _branches(conflict: Conflict) -> list[tuple[int, Constraint]]:
+        a, b = conflict.agents
+        t = conflict.time
+        if conflict.kind == "vertex":
+            cell = conflict.cells[0]
+            return [(a, ("v", b, cell, t, None)), (b, ("v", a, cell, t, None))]
+        if conflict.kind == "edge":
+            cell, following = conflict.cells  # b moves cell -> following, a the other way
+            return [(a, ("e", b, following, t, cell)), (b, ("e", a, cell, t, following))]
+        goal = conflict.cells[0]  # a rests at goal; b is there at t
+        return [(a, ("v", b, goal, t, None)), (b, ("from", a, goal, t, None))]
+
+    def _table(self, constraints: tuple[Constraint, ...]) -> ReservationTable:
+        table = ReservationTable(self.instance.grid)
+        for kind, _, cell, t, to in constraints:
+            if kind == "v":
+                table.block_vertex(cell, t)
+            elif kind == "e":
+                table.block_edge(cell, to, t)  # type: ignore[arg-type]
+            else:
+                table.block_from(cell, t)
+        return table
+
+    def _plan(self, agent: int, constraints: tuple[Constraint, ...]) -> list[Cell] | None:
+        if constraints:
+            items = []
+            for kind, about, cell, t, to in constraints:
+                items.append((about, cell[0], cell[1], t))
+                if to is not None:
+                    items.append((about, to[0], to[1], t + 1))
+            self.ledger.disclose(agent, "constraint", items)
+        self.stats["ll_calls"] += 1
+        return space_time_astar(self.instance.grid, self.instance.starts[agent], self.instance.goals[agent],
+                                self._table(constraints), deadline=self.deadline, counters=self.counters)  # fmt: skip
+
+    # --- MDDs: conflict classes and the CG heuristic -------------------------------------------
+
+    def _mdd(self, node: Node, agent: int) -> list[set[Cell]] | None:
+        cost = rest_time(node.paths[agent])
+        key = (agent, node.constraints[agent], cost)
+        if key not in self._mdds:
+            inst = self.instance
+            self._mdds[key] = mdd(inst.grid, inst.starts[agent], inst.goals[agent], cost,
+                                  self._table(node.constraints[agent]))  # fmt: skip
+        return self._mdds[key]
+
+    def _cardinal_for(self, node: Node, agent: int, conflict: Conflict) -> bool:
+        """Whether every cheapest path of ``agent`` is caught by the conflict."""
+        layers = self._mdd(node, agent)
+        if layers is None:
+            return False
+        t = conflict.time
+        cost = len(layers) - 1
+        if conflict.kind == "edge":
+            here = at(node.paths[agent], t)
+            there = at(node.paths[agent], t + 1)
+            return t + 1 <= cost and layers[t] == {here} and layers[t + 1] == {there}
+        if t >= cost:
+            return True  # resting at its goal: keeping it off there costs it at least one step
+        return layers[t] == {conflict.cells[0]}
+
+    def _classify(self, node: Node, conflict: Conflict) -> str:
+        hits = sum(self._cardinal_for(node, agent, conflict) for agent in conflict.agents)
+        return ("non-cardinal", "semi-cardinal", "cardinal")[hits]
+
+    def _choose(self, node: Node) -> Conflict:
+        if not self.improved:
+            return node.conflicts[0]
+        best, rank = node.conflicts[0], -1
+        for conflict in node.conflicts:
+            kind = self._classify(node, conflict)
+            score = ("non-cardinal", "semi-cardinal", "cardinal").index(kind)
+            if score > rank:
+                best, rank = conflict, score
+                if score == 2:
+                    break
+        self.stats["conflicts"][("non-cardinal", "semi-cardinal", "cardinal")[rank]] += 1
+        return best
+
+    def _heuristic(self, node: Node) -> int:
+        """Minimum vertex cover of the graph of agents joined by cardinal conflicts."""
+        edges = {tuple(sorted(c.agents)) for c in node.conflicts if self._classify(node, c) == "cardinal"}
+        return _vertex_cover(sorted(edges))  # type: ignore[arg-type]
+
+
+def _vertex_cover(edges: list[tuple[int, int]]) -> int:
+    """Size of a minimum vertex cover (exact branch and bound; the graphs are small)."""
+    if not edges:
+        return 0
+    a, b = edges[0]
+    without_a = [e for e in edges if a not in e]
+    without_b = [e for e in edges if b not in e]
+    return 1 + min(_vertex_cover(without_a), _vertex_cover(without_b))

@@ -1,0 +1,161 @@
+"""CBS: optimal sum of costs, checked against a brute-force joint search written
+here and against pymapf's CBS; the conformance kit; honest limits."""
+
+from __future__ import annotations
+
+import heapq
+import itertools
+import random
+import time
+
+import numpy as np
+import pymapf
+import pytest
+from helpers import grid, instance
+
+from harness import InformationLedger, SolveContext, plugins
+from harness.model import GridMap, sum_of_costs
+from harness.validate import validate
+from harness_cbs import ConflictBasedSearch
+
+VARIANTS = ["improved", "basic"]
+
+
+@pytest.mark.harness_kit(solver=ConflictBasedSearch)
+def test_conformance(harness_check) -> None:  # type: ignore[no-untyped-def]
+    harness_check()
+
+
+def solve(inst, limit: float = 30, **params):  # type: ignore[no-untyped-def]
+    ledger = InformationLedger(inst.agents)
+    context = SolveContext(time.monotonic() + limit, limit, 0, ledger)
+    output = ConflictBasedSearch(**params).solve(inst, context)
+    if output.status == "solved":
+        assert validate(inst, output.paths) == []
+    return output, ledger, context.stats
+
+
+def brute_force_soc(g: GridMap, starts: list, goals: list) -> int | None:  # type: ignore[type-arg]
+    """Dijkstra over joint states (positions, which agents have stopped at their
+    goal for good); each agent not yet stopped costs 1 per timestep."""
+    n = len(starts)
+
+    def moves(cell):  # type: ignore[no-untyped-def]
+        r, c = cell
+        return [x for x in ((r, c), (r + 1, c), (r - 1, c), (r, c + 1), (r, c - 1)) if g.is_free(x)]
+
+    def stops(positions, done):  # type: ignore[no-untyped-def]
+        optional = [a for a in range(n) if not done[a] and positions[a] == goals[a]]
+        for k in range(len(optional) + 1):
+            for chosen in itertools.combinations(optional, k):
+                yield tuple(done[a] or a in chosen for a in range(n))
+
+    start = tuple(starts)
+    heap = [(0, start, d) for d in stops(start, (False,) * n)]
+    best: dict = {}
+    while heap:
+        cost, positions, done = heapq.heappop(heap)
+        if all(done):
+            return cost
+        if best.get((positions, done), 1 << 30) <= cost:
+            continue
+        best[(positions, done)] = cost
+        options = [[positions[a]] if done[a] else moves(positions[a]) for a in range(n)]
+        step = cost + sum(not d for d in done)
+        for nxt in itertools.product(*options):
+            if len(set(nxt)) < n:
+                continue
+            if any(nxt[a] == positions[b] and nxt[b] == positions[a] and a != b for a in range(n) for b in range(n)):
+                continue
+            for d in stops(nxt, done):
+                if best.get((nxt, d), 1 << 30) > step:
+                    heapq.heappush(heap, (step, nxt, d))
+    return None
+
+
+def random_instance(rng: random.Random, rows: int, cols: int, agents: int, density: float):  # type: ignore[no-untyped-def]
+    while True:
+        g = grid(*["".join("@" if rng.random() < density else "." for _ in range(cols)) for _ in range(rows)])
+        free = [tuple(map(int, rc)) for rc in np.argwhere(g.free)]
+        if len(free) >= agents + 1:
+            return instance(g, rng.sample(free, agents), rng.sample(free, agents))
+
+
+@pytest.mark.parametrize("variant", VARIANTS)
+@pytest.mark.parametrize("seed", range(25))
+def test_optimal_against_brute_force(seed: int, variant: str) -> None:
+    rng = random.Random(seed)
+    inst = random_instance(rng, 3, 4, 3 if seed % 2 else 2, 0.15)
+    truth = brute_force_soc(inst.grid, list(inst.starts), list(inst.goals))
+    output, _, _ = solve(inst, variant=variant)
+    if truth is None:
+        assert output.status in ("infeasible", "timeout")
+    else:
+        assert output.status == "solved", output.message
+        assert sum_of_costs(output.paths, inst.goals) == truth
+
+
+@pytest.mark.parametrize("variant", VARIANTS)
+def test_target_conflict_stays_optimal(variant: str) -> None:
+    # Agent 0's goal (1,2) is on agent 1's only way; parking there at t=1 would trap
+    # agent 1. Agent 0 waits until agent 1 has passed (t=2) and steps in behind it
+    # at t=3: costs 3 + 3 = 6, by hand and by the brute force.
+    g = grid("@@.@", "....")
+    inst = instance(g, [(0, 2), (1, 0)], [(1, 2), (1, 3)])
+    assert brute_force_soc(g, list(inst.starts), list(inst.goals)) == 6
+    output, ledger, stats = solve(inst, variant=variant)
+    assert output.status == "solved" and sum_of_costs(output.paths, inst.goals) == 6
+    assert output.paths[0][:4] == [(0, 2), (0, 2), (0, 2), (1, 2)]
+
+
+@pytest.mark.parametrize("variant", VARIANTS)
+def test_corridor_swap_with_a_bay(variant: str) -> None:
+    g = grid("@@@.@@@", ".......")
+    inst = instance(g, [(1, 0), (1, 6)], [(1, 6), (1, 0)])
+    truth = brute_force_soc(g, list(inst.starts), list(inst.goals))
+    output, _, _ = solve(inst, variant=variant)
+    assert output.status == "solved" and sum_of_costs(output.paths, inst.goals) == truth
+
+
+def test_agrees_with_pymapf_cbs() -> None:
+    compared = 0
+    for seed in range(12):
+        rng = random.Random(100 + seed)
+        inst = random_instance(rng, 7, 7, 5, 0.2)
+        agents = [pymapf.Agent(str(i), s, g) for i, (s, g) in enumerate(zip(inst.starts, inst.goals))]
+        problem = pymapf.MAPFProblem(pymapf.GridMap((~inst.grid.free).astype(int).tolist()), agents)
+        theirs = pymapf.solve(problem, "cbs", time_limit=20.0)
+        output, _, _ = solve(inst)
+        if theirs is None:
+            continue  # pymapf found nothing (two of these are walled off; ours says infeasible)
+        compared += 1
+        assert output.status == "solved"
+        assert sum_of_costs(output.paths, inst.goals) == theirs.sum_of_costs
+    assert compared >= 10
+
+
+def test_first_ten_agents_of_random_32_scenario_1(movingai) -> None:  # type: ignore[no-untyped-def]
+    inst = movingai.scenario("random-32-32-20", "random", 1, 10)
+    for variant in VARIANTS:
+        output, ledger, stats = solve(inst, variant=variant)
+        assert output.status == "solved" and sum_of_costs(output.paths, inst.goals) == 200
+
+
+def test_statistics_ledger_and_central_flag(movingai) -> None:  # type: ignore[no-untyped-def]
+    inst = movingai.scenario("random-32-32-20", "random", 1, 15)
+    output, ledger, stats = solve(inst)
+    assert output.status == "solved"
+    assert stats["hl_expanded"] >= 1 and stats["hl_generated"] >= stats["hl_expanded"]
+    assert stats["ll_expansions"] > 0 and sum(stats["conflicts"].values()) == stats["hl_expanded"]
+    assert {d.kind for d in ledger} == {"constraint"} and ledger.information_units > 0
+    assert ConflictBasedSearch.central is True
+
+
+def test_node_limit_is_reported_as_timeout(movingai) -> None:  # type: ignore[no-untyped-def]
+    inst = movingai.scenario("random-32-32-20", "random", 1, 20)
+    output, _, stats = solve(inst, variant="basic", max_nodes=50)
+    assert output.status == "timeout" and "50 nodes" in output.message and output.paths is None
+
+
+def test_registered_through_its_entry_point() -> None:
+    assert plugins.get_solver("cbs") is ConflictBasedSearch
