@@ -226,3 +226,45 @@ def test_salt_spreads_ties_without_losing_optimality() -> None:
         assert all(g.adjacent(a, b) for a, b in zip(path, path[1:]))
         routes.add(tuple(path))
     assert len(routes) > 5  # many equally short routes, picked differently
+
+
+def all_paths(g: GridMap, start, goal, cost, vertex):  # type: ignore[no-untyped-def]
+    """Every path of exactly ``cost`` steps from start to goal avoiding (cell, t) in vertex."""
+    paths = [[start]]
+    for t in range(1, cost + 1):
+        grown = []
+        for path in paths:
+            r, c = path[-1]
+            for n in ((r, c), (r + 1, c), (r - 1, c), (r, c + 1), (r, c - 1)):
+                if g.is_free(n) and (n, t) not in vertex:
+                    grown.append(path + [n])
+        paths = grown
+    return [p for p in paths if p[-1] == goal]
+
+
+@pytest.mark.parametrize("seed", range(30))
+def test_mdd_layers_are_the_cells_of_all_cheapest_paths(seed: int) -> None:
+    from harness.search import mdd
+
+    rng = random.Random(seed)
+    g = grid(*["".join("." if rng.random() > 0.15 else "@" for _ in range(4)) for _ in range(3)])
+    free = [tuple(map(int, rc)) for rc in np.argwhere(g.free)]
+    if len(free) < 2:
+        return
+    start, goal = rng.sample(free, 2)
+    table = ReservationTable(g)
+    vertex = set()
+    for _ in range(rng.randint(0, 4)):
+        cell, t = rng.choice(free), rng.randint(1, 5)
+        vertex.add((cell, t))
+        table.block_vertex(cell, t)
+    best = space_time_astar(g, start, goal, table)
+    if best is None:
+        return
+    cost = len(best) - 1
+    layers = mdd(g, start, goal, cost, table)
+    paths = [p for p in all_paths(g, start, goal, cost, vertex)
+             if not any((goal, t) in vertex for t in range(cost, 12))]  # fmt: skip
+    assert layers is not None and paths
+    assert layers == [{p[t] for p in paths} for t in range(cost + 1)]
+    assert mdd(g, start, goal, cost - 1, table) is None if cost else True
