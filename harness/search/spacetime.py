@@ -108,6 +108,7 @@ def space_time_astar(
     allowed: set[int] | None = None,
     salt: int | None = None,
     counters: dict[str, int] | None = None,
+    avoid: ReservationTable | None = None,
 ) -> list[Cell] | None:
     """A shortest path (fewest timesteps) from ``start`` at ``start_time`` to ``goal``.
 
@@ -119,7 +120,9 @@ def space_time_astar(
     ``DeadlineExceeded``. ``allowed`` (flat indices) confines the path to a region.
     ``salt`` breaks ties between equally good cells pseudo-randomly instead of
     by index, so agents with different salts spread over equally short routes.
-    ``counters["expansions"]`` is increased by the states expanded.
+    ``counters["expansions"]`` is increased by the states expanded. ``avoid``
+    holds soft obstacles (other agents' current paths): among the shortest
+    paths, one meeting the fewest of them is returned.
     """
     table = reservations or ReservationTable(grid)
     width, cells = grid.width, grid.height * grid.width
@@ -136,15 +139,16 @@ def space_time_astar(
             return None
     vertex, edge, forever = table._vertex, table._edge, table._forever
     neighbors = grid.neighbors
-    settle = table.horizon + 1  # from here on every timestep looks the same
+    settle = max(table.horizon, avoid.horizon if avoid is not None else 0) + 1  # from here on all look the same
+    soft_vertex, soft_edge, soft_forever = (avoid._vertex, avoid._edge, avoid._forever) if avoid else (None, None, None)
     limit = max_time if max_time is not None else settle + cells + 1
     parent: dict[int, int] = {}
     closed: set[int] = set()
     first_f = max(h[source], earliest_rest - start_time)
-    heap = [(start_time + first_f, -start_time, 0, source, -1)]
+    heap = [(start_time + first_f, 0, -start_time, 0, source, -1)]
     expansions = 0
     while heap:
-        _, neg_t, _, here, came_from = heapq.heappop(heap)
+        _, clashes, neg_t, _, here, came_from = heapq.heappop(heap)
         t = -neg_t
         key = (t if t < settle else settle) * cells + here
         if key in closed:
@@ -188,7 +192,11 @@ def space_time_astar(
                 order = ((there + 1) * 0x9E3779B1 + salt) & 0xFFFFFFFF
                 order = ((order ^ (order >> 15)) * 0x85EBCA77) & 0xFFFFFFFF
                 order ^= order >> 13
-            heapq.heappush(heap, (nt + g_left, -nt, order, there, state))
+            met = clashes
+            if soft_vertex is not None:
+                met += (base + there in soft_vertex) + (nt >= soft_forever.get(there, INFINITY))
+                met += there != here and (edge_base + here) * cells + there in soft_edge
+            heapq.heappush(heap, (nt + g_left, met, -nt, order, there, state))
     if counters is not None:
         counters["expansions"] = counters.get("expansions", 0) + expansions
     return None

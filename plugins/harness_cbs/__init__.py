@@ -16,7 +16,7 @@ from harness.search import DeadlineExceeded
 
 from .search import CBS, NodeLimit
 
-__version__ = "0.1.0"
+__version__ = "0.2.0"
 
 
 class ConflictBasedSearch(Solver):

@@ -5,8 +5,10 @@ space-time A*. Target conflicts (an agent walking through another's goal after
 that agent has arrived) branch as in Li et al. (2019): either the resting agent
 arrives later, or the other keeps off that goal from then on; the two branches
 cover every solution, so the search stays optimal. The improved variant adds
-conflict prioritisation through MDDs (cardinal, then semi-cardinal), bypassing,
-and the CG heuristic (minimum vertex cover of the cardinal conflict graph).
+a conflict-avoidance table in the low level (among cheapest paths, the one
+meeting the other agents' paths least), conflict prioritisation through MDDs
+(cardinal, then semi-cardinal), bypassing, and the CG heuristic (minimum vertex
+cover of the cardinal conflict graph).
 """
 
 from __future__ import annotations
@@ -53,9 +55,9 @@ class CBS:
     def solve(self) -> list[list[Cell]] | None:
         n = self.instance.agents
         empty: tuple[tuple[Constraint, ...], ...] = tuple(() for _ in range(n))
-        paths = []
+        paths: list[list[Cell]] = []
         for agent in range(n):
-            path = self._plan(agent, ())
+            path = self._plan(agent, (), paths)
             if path is None:
                 return None
             paths.append(path)
@@ -76,7 +78,7 @@ class CBS:
             for agent, constraint in self._branches(conflict):
                 constraints = list(node.constraints)
                 constraints[agent] = constraints[agent] + (constraint,)
-                path = self._plan(agent, constraints[agent])
+                path = self._plan(agent, constraints[agent], [p for a, p in enumerate(node.paths) if a != agent])
                 if path is None:
                     continue
                 paths = list(node.paths)
@@ -133,7 +135,9 @@ class CBS:
                 table.block_from(cell, t)
         return table
 
-    def _plan(self, agent: int, constraints: tuple[Constraint, ...]) -> list[Cell] | None:
+    def _plan(self, agent: int, constraints: tuple[Constraint, ...], others: list[list[Cell]]) -> list[Cell] | None:
+        """The agent's cheapest path under its constraints; among those, the one
+        meeting the others' current paths least (improved variant)."""
         if constraints:
             items = []
             for kind, about, cell, t, to in constraints:
@@ -142,8 +146,14 @@ class CBS:
                     items.append((about, to[0], to[1], t + 1))
             self.ledger.disclose(agent, "constraint", items)
         self.stats["ll_calls"] += 1
+        avoid = None
+        if self.improved and others:
+            avoid = ReservationTable(self.instance.grid)
+            for path in others:
+                avoid.reserve_path(path)
         return space_time_astar(self.instance.grid, self.instance.starts[agent], self.instance.goals[agent],
-                                self._table(constraints), deadline=self.deadline, counters=self.counters)  # fmt: skip
+                                self._table(constraints), deadline=self.deadline, counters=self.counters,
+                                avoid=avoid)  # fmt: skip
 
     # --- MDDs: conflict classes and the CG heuristic -------------------------------------------
 
