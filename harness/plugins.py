@@ -13,7 +13,7 @@ import importlib.util
 import os
 from dataclasses import dataclass, field
 from importlib.metadata import entry_points
-from typing import Any, Callable, TypeVar
+from typing import Any, TypeVar
 
 import pluggy
 
@@ -200,5 +200,3 @@ def records() -> list[PluginRecord]:
         result.append(record)
     return result
 
-
-Register = Callable[[type[Plugin]], None]

@@ -16,7 +16,7 @@ from __future__ import annotations
 import heapq
 import itertools
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 from harness import InformationLedger, Instance
@@ -27,6 +27,7 @@ from harness.search.conflicts import Conflict, at, detect, rest_time
 # A constraint: (kind, about, cell, t, to): "v" keep off cell at t; "e" do not
 # move cell -> to between t and t+1; "from" keep off cell from t on.
 Constraint = tuple[str, int, Cell, int, Cell | None]
+CLASSES = ("non-cardinal", "semi-cardinal", "cardinal")
 
 
 class NodeLimit(Exception):
@@ -40,6 +41,7 @@ class Node:
     cost: int
     conflicts: list[Conflict]
     h: int = 0
+    classes: list[int] = field(default_factory=list)  # CLASSES index of each conflict (improved variant)
 
 
 class CBS:
@@ -50,7 +52,7 @@ class CBS:
         self.counters: dict[str, int] = {"expansions": 0}
         self._mdds: dict[tuple[int, tuple[Constraint, ...], int], list[set[Cell]] | None] = {}
         stats.update(hl_expanded=0, hl_generated=0, ll_calls=0, bypasses=0,
-                     conflicts={"cardinal": 0, "semi-cardinal": 0, "non-cardinal": 0})  # fmt: skip
+                     conflicts=dict.fromkeys(CLASSES[::-1], 0))  # fmt: skip
 
     def solve(self) -> list[list[Cell]] | None:
         n = self.instance.agents
@@ -182,26 +184,20 @@ class CBS:
         return layers[t] == {conflict.cells[0]}
 
     def _classify(self, node: Node, conflict: Conflict) -> str:
-        hits = sum(self._cardinal_for(node, agent, conflict) for agent in conflict.agents)
-        return ("non-cardinal", "semi-cardinal", "cardinal")[hits]
+        return CLASSES[sum(self._cardinal_for(node, agent, conflict) for agent in conflict.agents)]
 
     def _choose(self, node: Node) -> Conflict:
+        """The earliest cardinal conflict, else the earliest semi-cardinal, else the earliest."""
         if not self.improved:
             return node.conflicts[0]
-        best, rank = node.conflicts[0], -1
-        for conflict in node.conflicts:
-            kind = self._classify(node, conflict)
-            score = ("non-cardinal", "semi-cardinal", "cardinal").index(kind)
-            if score > rank:
-                best, rank = conflict, score
-                if score == 2:
-                    break
-        self.stats["conflicts"][("non-cardinal", "semi-cardinal", "cardinal")[rank]] += 1
-        return best
+        rank = max(node.classes)  # classified when the node's heuristic was computed
+        self.stats["conflicts"][CLASSES[rank]] += 1
+        return node.conflicts[node.classes.index(rank)]
 
     def _heuristic(self, node: Node) -> int:
         """Minimum vertex cover of the graph of agents joined by cardinal conflicts."""
-        edges = {tuple(sorted(c.agents)) for c in node.conflicts if self._classify(node, c) == "cardinal"}
+        node.classes = [CLASSES.index(self._classify(node, c)) for c in node.conflicts]
+        edges = {tuple(sorted(c.agents)) for c, rank in zip(node.conflicts, node.classes) if rank == 2}
         return _vertex_cover(sorted(edges))  # type: ignore[arg-type]
 
 

@@ -10,6 +10,7 @@ from __future__ import annotations
 from typing import Callable
 
 from harness import Instance, Parameter, Planner, SolveContext, Solver, SolverOutput, hookimpl, plugins
+from harness.errors import HarnessError
 from harness.instances import obvious_infeasibility
 from harness.search import DeadlineExceeded
 
@@ -51,8 +52,6 @@ class ICMAPF(Solver):
         tiers = tuple(t.strip() for t in p["tiers"].split(",") if t.strip())
         unknown = [t for t in tiers if t not in TIERS]
         if unknown or not tiers:
-            from harness.errors import HarnessError
-
             raise HarnessError(f"--param tiers={p['tiers']}: tiers are {', '.join(TIERS)}")
         return Settings(p["policy"], p["rewind"], p["window"], p["parking_radius"], p["max_wait"],
                         p["static_rounds"], p["dynamic_rounds"], p["joint_agents"], p["joint_window"], p["joint_expansions"],

@@ -15,13 +15,16 @@ from collections import Counter
 from dataclasses import dataclass
 from typing import Any
 
-from harness import InformationLedger, Instance, Planner
+import numpy as np
+
+from harness import Disclosure, InformationLedger, Instance, Planner
 from harness.model import Cell
 from harness.search import DeadlineExceeded, ReservationTable
 
 from .agent import Agent, AgentView, Alert
 from .detect import Conflict, Occupancy, at, detect, rest_time
 from .joint import joint_astar
+from .planner import region_cells, reserve_subpaths
 
 TIERS = ("yield", "static", "dynamic", "joint")
 KIND_OF_TIER = {"yield": "occupancy", "static": "static-cells", "dynamic": "dynamic-subpath", "joint": "joint-window"}
@@ -196,17 +199,9 @@ class Coordinator:
         cells = memo.setdefault("static_cells", [disclosure])
         known = {(r, c) for d in cells for r, c, _ in d.cells()}
         for _ in range(self.settings.static_rounds * self.scale):
-            points: list[tuple[int, Cell, int]] = []
-            for to_goal in ((True,) if forever else (False, True)):
-                alert = Alert(conflict.time, t0, end, to_goal, _merged(cells), forever)
-                candidate = self.agents[agent].replan(alert, self.deadline)
-                if candidate is None:
-                    continue
-                found = self.occupancy.collisions(agent, candidate, t0, self._check_end(agent, candidate, end))
-                if not found:
-                    self._commit(agent, candidate)
-                    return True
-                points += found
+            points = self._replan_window(agent, conflict, t0, end, forever, _merged(cells))
+            if points is None:
+                return True
             fresh: dict[Cell, tuple[int, int]] = {}
             for t, cell, other in sorted(points):
                 if cell not in known:
@@ -240,17 +235,10 @@ class Coordinator:
                     items = [(other, *at(path, t), t) for t in range(first, reach + 1)]
                     sent.append(self.ledger.disclose(agent, "dynamic-subpath", items))
                     shown[other] = reach
-            hits: set[int] = set()
-            for to_goal in ((True,) if forever else (False, True)):
-                alert = Alert(conflict.time, t0, end, to_goal, static, forever, tuple(sent))
-                candidate = self.agents[agent].replan(alert, self.deadline)
-                if candidate is None:
-                    continue
-                clash = self.occupancy.clashes(agent, candidate, t0, self._check_end(agent, candidate, end))
-                if not clash:
-                    self._commit(agent, candidate)
-                    return True
-                hits |= clash
+            points = self._replan_window(agent, conflict, t0, end, forever, static, sent)
+            if points is None:
+                return True
+            hits = {other for _, _, other in points}
             memo["hits"] = hits
             if not hits:
                 return False  # no path at all under what it knows: more sharing will not help
@@ -285,28 +273,23 @@ class Coordinator:
         margin = self.settings.joint_margin
         box = (min(r for r, _ in spots) - margin, min(c for _, c in spots) - margin,
                max(r for r, _ in spots) + margin, max(c for _, c in spots) + margin)  # fmt: skip
-        allowed = {r * self.grid.width + c for r in range(max(box[0], 0), min(box[2], self.grid.height - 1) + 1)
-                   for c in range(max(box[1], 0), min(box[3], self.grid.width - 1) + 1) if self.grid.free[r, c]}  # fmt: skip
+        allowed = region_cells(self.grid, box)
         limit = end + half
-        table = ReservationTable(self.grid)
-        items = []
+        items: list[tuple[int, int, int, int]] = []
+        subpaths: list[tuple[tuple[Cell, int], ...]] = []
         for other, path in enumerate(paths):
             if other in members:
                 continue
-            previous = None
-            for t in range(t0, limit + 1):
-                cell = at(path, t)
-                if cell[0] * self.grid.width + cell[1] in allowed:
-                    items.append((other, cell[0], cell[1], t))
-                    table.block_vertex(cell, t)
-                    if previous is not None and previous != cell:
-                        table.block_edge(cell, previous, t - 1)
-                previous = cell
+            inside = tuple((cell, t) for t in range(t0, limit + 1) if self.grid.index(cell := at(path, t)) in allowed)
+            items += [(other, r, c, t) for (r, c), t in inside]
+            subpaths.append(inside)
         for m, s, g in zip(members[1:], starts[1:], targets[1:]):
             items += [(m, s[0], s[1], t0), (m, g[0], g[1], end)]
         if len(items) > self.settings.joint_budget * self.scale:
             return False  # too crowded for a small local problem: nothing is disclosed
         self.ledger.disclose(agent, "joint-window", items)
+        table = ReservationTable(self.grid)
+        reserve_subpaths(table, subpaths)
         segments = joint_astar(self.grid, starts, targets, t0, table, allowed, limit,
                                self.settings.joint_expansions * self.scale, self.deadline)  # fmt: skip
         if segments is None:
@@ -333,12 +316,27 @@ class Coordinator:
         forever = conflict.kind == "target" and conflict.resting != agent
         if "static" not in memo:
             other = next(a for a in conflict.agents if a != agent)
-            cells = conflict.cells
-            if conflict.kind == "edge":
-                mine = at(self.occupancy.paths[agent], conflict.time)
-                cells = tuple(sorted(cells, key=lambda c: c != mine))  # both cells of the swap
-            memo["static"] = self.ledger.disclose(agent, "static-cells", [(other, r, c, -1) for r, c in cells])
+            items = [(other, r, c, -1) for r, c in conflict.cells]  # both cells of a swap
+            memo["static"] = self.ledger.disclose(agent, "static-cells", items)
         return memo["static"], forever
+
+    def _replan_window(self, agent: int, conflict: Conflict, t0: int, end: int, forever: bool, static: Any,
+                       dynamic: list[Any] | tuple[Any, ...] = ()) -> list[tuple[int, Cell, int]] | None:  # fmt: skip
+        """Replan back onto the own plan at the window's end, then (if that fails)
+        to the goal; commit the first candidate re-simulation finds sound and
+        return None, else return every collision the candidates ran into."""
+        points: list[tuple[int, Cell, int]] = []
+        for to_goal in ((True,) if forever else (False, True)):
+            alert = Alert(conflict.time, t0, end, to_goal, static, forever, tuple(dynamic))
+            candidate = self.agents[agent].replan(alert, self.deadline)
+            if candidate is None:
+                continue
+            found = self.occupancy.collisions(agent, candidate, t0, self._check_end(agent, candidate, end))
+            if not found:
+                self._commit(agent, candidate)
+                return None
+            points += found
+        return points
 
     def _check_end(self, agent: int, candidate: list[Cell], end: int, old: list[Cell] | None = None) -> int:
         """Re-simulation reaches past the window by the delay the repair adds, plus the rewind."""
@@ -380,9 +378,5 @@ def _merged(disclosures: list[Any]) -> Any:
     """One view of several static disclosures: the agent avoids all their cells."""
     if len(disclosures) == 1:
         return disclosures[0]
-    import numpy as np
-
-    from harness import Disclosure
-
     first = disclosures[0]
     return Disclosure(first.recipient, first.kind, np.concatenate([d.items for d in disclosures]))

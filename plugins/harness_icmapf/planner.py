@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Sequence
+
 from harness import PlanRequest, Planner
 from harness.model import Cell, GridMap
 from harness.search import ReservationTable, space_time_astar
@@ -15,14 +17,19 @@ def reservations(grid: GridMap, request: PlanRequest) -> ReservationTable:
             table.block_from(cell, first)
         else:
             table.block_window(cell, first, last)
-    for subpath in request.moving:
+    reserve_subpaths(table, request.moving)
+    return table
+
+
+def reserve_subpaths(table: ReservationTable, subpaths: Sequence[Sequence[tuple[Cell, int]]]) -> None:
+    """Other agents' ``((cell, t), ...)`` sub-paths as time-indexed obstacles, swaps included."""
+    for subpath in subpaths:
         for index, (cell, t) in enumerate(subpath):
             table.block_vertex(cell, t)
             if index:
                 before, t_before = subpath[index - 1]
                 if t_before == t - 1 and before != cell:
                     table.block_edge(cell, before, t - 1)  # no swapping with it
-    return table
 
 
 def region_cells(grid: GridMap, region: tuple[int, int, int, int] | None) -> set[int] | None:
