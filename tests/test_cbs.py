@@ -16,9 +16,12 @@ from helpers import grid, instance
 from harness import InformationLedger, SolveContext, plugins
 from harness.model import GridMap, sum_of_costs
 from harness.validate import validate
+from harness.search import detect
 from harness_cbs import ConflictBasedSearch
+from harness_cbs.search import CBS
 
-VARIANTS = ["improved", "basic"]
+CONFIGS = {"wdg": {}, "cg": {"heuristic": "cg"}, "no-heuristic": {"heuristic": "none"}, "basic": {"variant": "basic"}}
+configs = pytest.mark.parametrize("config", list(CONFIGS.values()), ids=list(CONFIGS))
 
 
 @pytest.mark.harness_kit(solver=ConflictBasedSearch)
@@ -81,13 +84,13 @@ def random_instance(rng: random.Random, rows: int, cols: int, agents: int, densi
             return instance(g, rng.sample(free, agents), rng.sample(free, agents))
 
 
-@pytest.mark.parametrize("variant", VARIANTS)
+@configs
 @pytest.mark.parametrize("seed", range(25))
-def test_optimal_against_brute_force(seed: int, variant: str) -> None:
+def test_optimal_against_brute_force(seed: int, config: dict) -> None:  # type: ignore[type-arg]
     rng = random.Random(seed)
     inst = random_instance(rng, 3, 4, 3 if seed % 2 else 2, 0.15)
     truth = brute_force_soc(inst.grid, list(inst.starts), list(inst.goals))
-    output, _, _ = solve(inst, variant=variant)
+    output, _, _ = solve(inst, **config)
     if truth is None:
         assert output.status in ("infeasible", "timeout")
     else:
@@ -95,25 +98,57 @@ def test_optimal_against_brute_force(seed: int, variant: str) -> None:
         assert sum_of_costs(output.paths, inst.goals) == truth
 
 
-@pytest.mark.parametrize("variant", VARIANTS)
-def test_target_conflict_stays_optimal(variant: str) -> None:
+@configs
+@pytest.mark.parametrize("seed", range(12))
+def test_optimal_against_brute_force_when_crowded(seed: int, config: dict) -> None:  # type: ignore[type-arg]
+    rng = random.Random(500 + seed)
+    inst = random_instance(rng, 4, 4, 3, 0.25)
+    truth = brute_force_soc(inst.grid, list(inst.starts), list(inst.goals))
+    output, _, _ = solve(inst, **config)
+    if truth is None:
+        assert output.status in ("infeasible", "timeout")
+    else:
+        assert output.status == "solved", output.message
+        assert sum_of_costs(output.paths, inst.goals) == truth
+
+
+def test_pair_weights_are_the_exact_extra_cost_of_planning_together() -> None:
+    """WDG's edge weight against the brute-force joint optimum of the pair."""
+    checked = 0
+    for seed in range(60):
+        inst = random_instance(random.Random(900 + seed), 4, 4, 2, 0.2)
+        truth = brute_force_soc(inst.grid, list(inst.starts), list(inst.goals))
+        search = CBS(inst, InformationLedger(2), time.monotonic() + 30, {}, True, 10_000)
+        paths = [search._plan(a, (), None) for a in range(2)]
+        if truth is None or None in paths:
+            continue
+        root = search._node(((), ()), paths, detect(paths))
+        if 2 not in root.classes:
+            continue  # no cardinal conflict: no WDG edge
+        checked += 1
+        assert search._pair_delta(root, 0, 1) == truth - root.cost
+    assert checked >= 5
+
+
+@configs
+def test_target_conflict_stays_optimal(config: dict) -> None:  # type: ignore[type-arg]
     # Agent 0's goal (1,2) is on agent 1's only way; parking there at t=1 would trap
     # agent 1. Agent 0 waits until agent 1 has passed (t=2) and steps in behind it
     # at t=3: costs 3 + 3 = 6, by hand and by the brute force.
     g = grid("@@.@", "....")
     inst = instance(g, [(0, 2), (1, 0)], [(1, 2), (1, 3)])
     assert brute_force_soc(g, list(inst.starts), list(inst.goals)) == 6
-    output, ledger, stats = solve(inst, variant=variant)
+    output, ledger, stats = solve(inst, **config)
     assert output.status == "solved" and sum_of_costs(output.paths, inst.goals) == 6
     assert output.paths[0][:4] == [(0, 2), (0, 2), (0, 2), (1, 2)]
 
 
-@pytest.mark.parametrize("variant", VARIANTS)
-def test_corridor_swap_with_a_bay(variant: str) -> None:
+@configs
+def test_corridor_swap_with_a_bay(config: dict) -> None:  # type: ignore[type-arg]
     g = grid("@@@.@@@", ".......")
     inst = instance(g, [(1, 0), (1, 6)], [(1, 6), (1, 0)])
     truth = brute_force_soc(g, list(inst.starts), list(inst.goals))
-    output, _, _ = solve(inst, variant=variant)
+    output, _, _ = solve(inst, **config)
     assert output.status == "solved" and sum_of_costs(output.paths, inst.goals) == truth
 
 
@@ -136,8 +171,8 @@ def test_agrees_with_pymapf_cbs() -> None:
 
 def test_first_ten_agents_of_random_32_scenario_1(movingai) -> None:  # type: ignore[no-untyped-def]
     inst = movingai.scenario("random-32-32-20", "random", 1, 10)
-    for variant in VARIANTS:
-        output, ledger, stats = solve(inst, variant=variant)
+    for config in CONFIGS.values():
+        output, ledger, stats = solve(inst, **config)
         assert output.status == "solved" and sum_of_costs(output.paths, inst.goals) == 200
 
 

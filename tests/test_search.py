@@ -86,8 +86,9 @@ def test_astar_avoids_blocked_cells() -> None:
     assert astar(g, (0, 0), (2, 2), blocked=[(1, 0), (0, 1)]) is None
 
 
-def reference_arrival(g, start, goal, vertex, edges, forever, park, horizon):  # type: ignore[no-untyped-def]
-    """Breadth-first over timesteps: the first t the agent can be (and, with park, stay) at goal."""
+def reference_arrival(g, start, goal, vertex, edges, forever, park, horizon, rest_after=-1):  # type: ignore[no-untyped-def]
+    """Breadth-first over timesteps: the first t the agent can be (and, with park, stay) at goal,
+    having stepped onto it at t (or started there) and t > rest_after."""
 
     def blocked(cell, t):  # type: ignore[no-untyped-def]
         return (cell, t) in vertex or (cell in forever and t >= forever[cell])
@@ -95,21 +96,23 @@ def reference_arrival(g, start, goal, vertex, edges, forever, park, horizon):  #
     def stays(t):  # type: ignore[no-untyped-def]
         return not any(blocked(goal, u) for u in range(t, horizon + 2))
 
-    reach = {start}
+    reach, fresh = {start}, {start}
     for t in range(horizon + 1):
-        if goal in reach and (not park or stays(t)):
+        if goal in fresh and t > rest_after and (not park or stays(t)):
             return t
-        nxt = set()
+        nxt, fresh = set(), set()
         for cell in reach:
             r, c = cell
             for n in ((r, c), (r - 1, c), (r + 1, c), (r, c - 1), (r, c + 1)):
                 if g.is_free(n) and not blocked(n, t + 1) and (cell, n, t) not in edges:
                     nxt.add(n)
+                    if n != cell:
+                        fresh.add(n)
         reach = nxt
     return None
 
 
-@pytest.mark.parametrize("seed", range(60))
+@pytest.mark.parametrize("seed", range(120))
 def test_space_time_astar_matches_breadth_first_reference(seed: int) -> None:
     rng = random.Random(seed)
     rows = ["".join("." if rng.random() > 0.2 else "@" for _ in range(6)) for _ in range(5)]
@@ -138,14 +141,19 @@ def test_space_time_astar_matches_breadth_first_reference(seed: int) -> None:
         forever[cell] = t
         table.block_from(cell, t)
     park = rng.random() < 0.7
+    rest_after = -1
+    if park and rng.random() < 0.4:
+        rest_after = rng.randint(0, 10)  # a length constraint: come to rest only after this
+        table.forbid_rest_until(rest_after)
     path = space_time_astar(g, start, goal, table, park=park)
-    expected = reference_arrival(g, start, goal, vertex, edges, forever, park, horizon=60)
+    expected = reference_arrival(g, start, goal, vertex, edges, forever, park, horizon=60, rest_after=rest_after)
     if expected is None:
         assert path is None
         return
     assert path is not None, f"reference reaches the goal at t={expected}"
     assert len(path) - 1 == expected
     assert path[0] == start and path[-1] == goal
+    assert len(path) == 1 or path[-2] != goal  # it stepped onto its goal at the end
     for t, (a, b) in enumerate(zip(path, path[1:])):
         assert a == b or g.adjacent(a, b)
         assert (b, t + 1) not in vertex and (a, b, t) not in edges

@@ -37,27 +37,27 @@ def at(path: Sequence[Cell], t: int) -> Cell:
 
 
 def detect(paths: Sequence[Sequence[Cell]]) -> list[Conflict]:
-    """All conflicts, earliest first. One pass over each path's moving part plus
+    """All conflicts, every pair of agents in each, earliest first. One pass over each path's moving part plus
     a table of resting agents: O(sum of path lengths)."""
     rests = [rest_time(p) for p in paths]
     resting: dict[Cell, tuple[int, int]] = {p[-1]: (a, rests[a]) for a, p in enumerate(paths)}
-    occupied: dict[tuple[Cell, int], int] = {}
-    moves: dict[tuple[int, Cell, Cell], int] = {}
+    occupied: dict[tuple[Cell, int], list[int]] = {}
+    moves: dict[tuple[int, Cell, Cell], list[int]] = {}
     found: list[Conflict] = []
     for agent, path in enumerate(paths):
         for t in range(rests[agent]):
             cell = path[t]
-            other = occupied.setdefault((cell, t), agent)
-            if other != agent:
+            there = occupied.setdefault((cell, t), [])
+            for other in there:  # every pair, so that replacing one plan loses none
                 found.append(Conflict(t, "vertex", (cell,), (other, agent)))
+            there.append(agent)
             parked = resting.get(cell)
             if parked is not None and parked[0] != agent and t >= parked[1]:
                 found.append(Conflict(t, "target", (cell,), (parked[0], agent), parked[0]))
             following = path[t + 1]
             if following != cell:
-                other = moves.get((t, following, cell))
-                if other is not None:
+                for other in moves.get((t, following, cell), ()):
                     found.append(Conflict(t, "edge", (cell, following), (other, agent)))
-                moves[(t, cell, following)] = agent
+                moves.setdefault((t, cell, following), []).append(agent)
     found.sort(key=lambda c: (c.time, c.agents))
     return found

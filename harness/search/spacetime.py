@@ -12,10 +12,13 @@ from __future__ import annotations
 
 import heapq
 import time
-from typing import Sequence
+from typing import TYPE_CHECKING, Sequence
 
 from ..model import Cell, GridMap
 from .distance import distance_table
+
+if TYPE_CHECKING:
+    from .occupancy import Occupancy
 
 INFINITY = 1 << 60
 
@@ -34,6 +37,7 @@ class ReservationTable:
         self._edge: set[int] = set()  # (t * cells + a) * cells + b
         self._forever: dict[int, int] = {}  # cell -> first t of a block that never ends
         self._last: dict[int, int] = {}  # cell -> last finite blocked t
+        self._rest_after = -1  # the agent may not come to rest at its goal at or before this
         #: The last timestep any time-bounded constraint mentions.
         self.horizon = 0
 
@@ -65,6 +69,12 @@ class ReservationTable:
         if t > self.horizon:
             self.horizon = t
 
+    def forbid_rest_until(self, t: int) -> None:
+        """The agent may pass its goal but not come to rest there at ``t`` or
+        earlier (a length constraint: CBS's branch for an agent that parks too early)."""
+        self._rest_after = max(self._rest_after, t)
+        self.horizon = max(self.horizon, t + 1)
+
     def reserve_path(self, path: Sequence[Cell], start_time: int = 0, rest: bool = True) -> None:
         """Make another agent's path an obstacle: its cells, its swaps, and its
         final cell for good when ``rest`` (stay-at-target)."""
@@ -87,6 +97,16 @@ class ReservationTable:
         key = (t * cells + a[0] * width + a[1]) * cells + b[0] * width + b[1]
         return key not in self._edge and self.is_free(b, t + 1)
 
+    def soft_tables(self) -> tuple[set[int], set[int], dict[int, int], int]:
+        """What ``space_time_astar`` reads when this table is its ``avoid``."""
+        return self._vertex, self._edge, self._forever, self.horizon
+
+    def earliest_rest(self, goal: Cell) -> int:
+        """The first timestep from which the agent may stay at ``goal`` for good;
+        ``INFINITY`` if never."""
+        last = self.last_blocked(goal)
+        return INFINITY if last >= INFINITY else max(last, self._rest_after) + 1
+
     def last_blocked(self, cell: Cell) -> int:
         """The last timestep ``cell`` is blocked; ``INFINITY`` if it never frees, -1 if never blocked."""
         index = cell[0] * self.grid.width + cell[1]
@@ -108,7 +128,7 @@ def space_time_astar(
     allowed: set[int] | None = None,
     salt: int | None = None,
     counters: dict[str, int] | None = None,
-    avoid: ReservationTable | None = None,
+    avoid: ReservationTable | Occupancy | None = None,
 ) -> list[Cell] | None:
     """A shortest path (fewest timesteps) from ``start`` at ``start_time`` to ``goal``.
 
@@ -122,7 +142,8 @@ def space_time_astar(
     by index, so agents with different salts spread over equally short routes.
     ``counters["expansions"]`` is increased by the states expanded. ``avoid``
     holds soft obstacles (other agents' current paths): among the shortest
-    paths, one meeting the fewest of them is returned.
+    paths, one meeting the fewest of them is returned (a ``ReservationTable`` or
+    an ``Occupancy`` kept with ``soft=True``).
     """
     table = reservations or ReservationTable(grid)
     width, cells = grid.width, grid.height * grid.width
@@ -134,34 +155,40 @@ def space_time_astar(
         return None
     earliest_rest = start_time
     if park:
-        earliest_rest = max(start_time, table.last_blocked(goal) + 1)
+        earliest_rest = max(start_time, table.earliest_rest(goal))
         if earliest_rest >= INFINITY:
             return None
     vertex, edge, forever = table._vertex, table._edge, table._forever
     neighbors = grid.neighbors
-    settle = max(table.horizon, avoid.horizon if avoid is not None else 0) + 1  # from here on all look the same
-    soft_vertex, soft_edge, soft_forever = (avoid._vertex, avoid._edge, avoid._forever) if avoid else (None, None, None)
+    soft_vertex, soft_edge, soft_forever, soft_horizon = avoid.soft_tables() if avoid is not None else (None, None, None, 0)
+    settle = max(table.horizon, soft_horizon) + 1  # from here on all look the same
     limit = max_time if max_time is not None else settle + cells + 1
+    # States are ``t * stride + cell``; the extra index ``early`` is the goal
+    # while a stay there began before ``earliest_rest``: staying on from such a
+    # stay would come to rest too early, so only a fresh arrival ends the search.
+    early, stride = cells, cells + 1
     parent: dict[int, int] = {}
     closed: set[int] = set()
     first_f = max(h[source], earliest_rest - start_time)
-    heap = [(start_time + first_f, 0, -start_time, 0, source, -1)]
+    first = early if source == target and start_time < earliest_rest else source
+    heap = [(start_time + first_f, 0, -start_time, 0, first, -1)]
     expansions = 0
     while heap:
         _, clashes, neg_t, _, here, came_from = heapq.heappop(heap)
         t = -neg_t
-        key = (t if t < settle else settle) * cells + here
+        key = (t if t < settle else settle) * stride + here
         if key in closed:
             continue
         closed.add(key)
-        parent[t * cells + here] = came_from
-        if here == target and t >= earliest_rest:
+        parent[t * stride + here] = came_from
+        if here == target:  # a fresh arrival at or after earliest_rest
             if counters is not None:
                 counters["expansions"] = counters.get("expansions", 0) + expansions
             path = []
-            state = t * cells + here
+            state = t * stride + here
             while state >= 0:
-                path.append(divmod(state % cells, width))
+                index = state % stride
+                path.append(divmod(target if index == early else index, width))
                 state = parent[state]
             path.reverse()
             return path
@@ -173,19 +200,25 @@ def space_time_astar(
             continue
         base = nt * cells
         edge_base = t * cells
-        state = t * cells + here
-        for there in (here, *neighbors[here]):
+        state = t * stride + here
+        cell = target if here == early else here
+        for there in (cell, *neighbors[cell]):
             if base + there in vertex or nt >= forever.get(there, INFINITY):
                 continue
-            if there != here and (edge_base + here) * cells + there in edge:
-                continue
-            if ((nt if nt < settle else settle) * cells + there) in closed:
+            if there != cell and (edge_base + cell) * cells + there in edge:
                 continue
             if allowed is not None and there not in allowed:
+                continue
+            node = there
+            if there == target and (nt < earliest_rest or (here == early and there == cell)):
+                node = early
+            if ((nt if nt < settle else settle) * stride + node) in closed:
                 continue
             g_left = h[there]
             if earliest_rest - nt > g_left:
                 g_left = earliest_rest - nt
+            if node == early and g_left < 1:
+                g_left = 1  # it has to step off and back on
             if salt is None:
                 order = there
             else:  # a cheap integer hash of (cell, salt)
@@ -195,8 +228,8 @@ def space_time_astar(
             met = clashes
             if soft_vertex is not None:
                 met += (base + there in soft_vertex) + (nt >= soft_forever.get(there, INFINITY))
-                met += there != here and (edge_base + here) * cells + there in soft_edge
-            heapq.heappush(heap, (nt + g_left, met, -nt, order, there, state))
+                met += there != cell and (edge_base + cell) * cells + there in soft_edge
+            heapq.heappush(heap, (nt + g_left, met, -nt, order, node, state))
     if counters is not None:
         counters["expansions"] = counters.get("expansions", 0) + expansions
     return None

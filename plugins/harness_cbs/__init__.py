@@ -26,6 +26,8 @@ class ConflictBasedSearch(Solver):
     parameters = {
         "variant": Parameter("improved", "'improved' (prioritised conflicts, bypass, CG heuristic) or 'basic'",
                              choices=("improved", "basic")),
+        "heuristic": Parameter("wdg", "high-level heuristic of the improved variant: 'wdg' (weighted pairwise "
+                               "dependencies), 'cg' (cardinal conflict graph) or 'none'", choices=("wdg", "cg", "none")),
         "max_nodes": Parameter(300_000, "constraint-tree nodes generated before giving up (bounds memory)"),
     }
 
@@ -34,7 +36,7 @@ class ConflictBasedSearch(Solver):
         if proof:
             return SolverOutput("infeasible", message=proof)
         search = CBS(instance, context.ledger, context.deadline, context.stats,
-                     self.params["variant"] == "improved", self.params["max_nodes"])  # fmt: skip
+                     self.params["variant"] == "improved", self.params["max_nodes"], self.params["heuristic"])  # fmt: skip
         try:
             paths = search.solve()
         except DeadlineExceeded:

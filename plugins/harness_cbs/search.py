@@ -22,12 +22,20 @@ from typing import Any
 from harness import InformationLedger, Instance
 from harness.model import Cell
 from harness.search import DeadlineExceeded, ReservationTable, mdd, space_time_astar
+from harness.search.timeline import SoftObstacles, Timeline
+
+from .cover import vertex_cover, weighted_cover
 from harness.search.conflicts import Conflict, at, detect, rest_time
 
 # A constraint: (kind, about, cell, t, to): "v" keep off cell at t; "e" do not
-# move cell -> to between t and t+1; "from" keep off cell from t on.
+# move cell -> to between t and t+1; "from" keep off cell from t on; "rest" do
+# not come to rest at the goal (cell) at t or before.
 Constraint = tuple[str, int, Cell, int, Cell | None]
 CLASSES = ("non-cardinal", "semi-cardinal", "cardinal")
+
+
+PAIR_NODES = 64  # two-agent CBS nodes per WDG edge before its open bound is used
+UNSOLVABLE = 1 << 20  # a pair with no joint plan: any bound is admissible
 
 
 class NodeLimit(Exception):
@@ -46,9 +54,10 @@ class Node:
 
 class CBS:
     def __init__(self, instance: Instance, ledger: InformationLedger, deadline: float, stats: dict[str, Any],
-                 improved: bool, max_nodes: int) -> None:  # fmt: skip
+                 improved: bool, max_nodes: int, heuristic: str = "wdg") -> None:  # fmt: skip
         self.instance, self.ledger, self.deadline, self.stats = instance, ledger, deadline, stats
-        self.improved, self.max_nodes = improved, max_nodes
+        self.improved, self.max_nodes, self.heuristic = improved, max_nodes, heuristic
+        self._deltas: dict[tuple[int, int, tuple[Constraint, ...], tuple[Constraint, ...]], int] = {}
         self.counters: dict[str, int] = {"expansions": 0}
         self._mdds: dict[tuple[int, tuple[Constraint, ...], int], list[set[Cell]] | None] = {}
         stats.update(hl_expanded=0, hl_generated=0, ll_calls=0, bypasses=0,
@@ -57,13 +66,15 @@ class CBS:
     def solve(self) -> list[list[Cell]] | None:
         n = self.instance.agents
         empty: tuple[tuple[Constraint, ...], ...] = tuple(() for _ in range(n))
+        grid = self.instance.grid
         paths: list[list[Cell]] = []
         for agent in range(n):
-            path = self._plan(agent, (), paths)
+            avoid = Timeline(paths, grid.width, grid.height).avoiding() if paths and self.improved else None
+            path = self._plan(agent, (), avoid)
             if path is None:
                 return None
             paths.append(path)
-        root = self._node(empty, paths)
+        root = self._node(empty, paths, detect(paths))
         counter = itertools.count()
         heap = [(root.cost + root.h, len(root.conflicts), next(counter), root)]
         while heap:
@@ -77,15 +88,21 @@ class CBS:
             conflict = self._choose(node)
             children = []
             bypassed = False
+            # One index of the node's plans serves both branches: each replans one
+            # agent against it and checks only that agent's new plan.
+            grid = self.instance.grid
+            timeline = Timeline(node.paths, grid.width, grid.height)
             for agent, constraint in self._branches(conflict):
                 constraints = list(node.constraints)
                 constraints[agent] = constraints[agent] + (constraint,)
-                path = self._plan(agent, constraints[agent], [p for a, p in enumerate(node.paths) if a != agent])
+                path = self._plan(agent, constraints[agent], timeline.avoiding(agent) if self.improved else None)
                 if path is None:
                     continue
                 paths = list(node.paths)
                 paths[agent] = path
-                child = self._node(tuple(constraints), paths)
+                kept = [c for c in node.conflicts if agent not in c.agents]
+                found = sorted(kept + timeline.conflicts_of(agent, path), key=lambda c: (c.time, c.agents))
+                child = self._node(tuple(constraints), paths, found)
                 if (self.improved and child.cost == node.cost and len(child.conflicts) < len(node.conflicts)):
                     # Bypass: the same cost with fewer conflicts; keep it instead of branching.
                     node.paths, node.conflicts = child.paths, child.conflicts
@@ -107,8 +124,9 @@ class CBS:
 
     # --- nodes and branching -----------------------------------------------------------------
 
-    def _node(self, constraints: tuple[tuple[Constraint, ...], ...], paths: list[list[Cell]]) -> Node:
-        node = Node(constraints, paths, sum(rest_time(p) for p in paths), detect(paths))
+    def _node(self, constraints: tuple[tuple[Constraint, ...], ...], paths: list[list[Cell]],
+              conflicts: list[Conflict]) -> Node:  # fmt: skip
+        node = Node(constraints, paths, sum(rest_time(p) for p in paths), conflicts)
         if self.improved and node.conflicts:
             node.h = self._heuristic(node)
         return node
@@ -124,7 +142,9 @@ class CBS:
             cell, following = conflict.cells  # b moves cell -> following, a the other way
             return [(a, ("e", b, following, t, cell)), (b, ("e", a, cell, t, following))]
         goal = conflict.cells[0]  # a rests at goal; b is there at t
-        return [(a, ("v", b, goal, t, None)), (b, ("from", a, goal, t, None))]
+        # Either a comes to rest later than t (it may still pass its goal before),
+        # or b keeps off a's goal from t on: every solution keeps one of the two.
+        return [(a, ("rest", b, goal, t, None)), (b, ("from", a, goal, t, None))]
 
     def _table(self, constraints: tuple[Constraint, ...]) -> ReservationTable:
         table = ReservationTable(self.instance.grid)
@@ -133,13 +153,15 @@ class CBS:
                 table.block_vertex(cell, t)
             elif kind == "e":
                 table.block_edge(cell, to, t)  # type: ignore[arg-type]
+            elif kind == "rest":
+                table.forbid_rest_until(t)
             else:
                 table.block_from(cell, t)
         return table
 
-    def _plan(self, agent: int, constraints: tuple[Constraint, ...], others: list[list[Cell]]) -> list[Cell] | None:
+    def _plan(self, agent: int, constraints: tuple[Constraint, ...], avoid: SoftObstacles | None) -> list[Cell] | None:
         """The agent's cheapest path under its constraints; among those, the one
-        meeting the others' current paths least (improved variant)."""
+        meeting the others' current paths (``avoid``) least."""
         if constraints:
             items = []
             for kind, about, cell, t, to in constraints:
@@ -148,11 +170,6 @@ class CBS:
                     items.append((about, to[0], to[1], t + 1))
             self.ledger.disclose(agent, "constraint", items)
         self.stats["ll_calls"] += 1
-        avoid = None
-        if self.improved and others:
-            avoid = ReservationTable(self.instance.grid)
-            for path in others:
-                avoid.reserve_path(path)
         return space_time_astar(self.instance.grid, self.instance.starts[agent], self.instance.goals[agent],
                                 self._table(constraints), deadline=self.deadline, counters=self.counters,
                                 avoid=avoid)  # fmt: skip
@@ -195,17 +212,48 @@ class CBS:
         return node.conflicts[node.classes.index(rank)]
 
     def _heuristic(self, node: Node) -> int:
-        """Minimum vertex cover of the graph of agents joined by cardinal conflicts."""
+        """A vertex cover of the graph of agents joined by cardinal conflicts:
+        unit weights (CG) or each pair's exact extra cost (WDG)."""
         node.classes = [CLASSES.index(self._classify(node, c)) for c in node.conflicts]
-        edges = {tuple(sorted(c.agents)) for c, rank in zip(node.conflicts, node.classes) if rank == 2}
-        return _vertex_cover(sorted(edges))  # type: ignore[arg-type]
-
-
-def _vertex_cover(edges: list[tuple[int, int]]) -> int:
-    """Size of a minimum vertex cover (exact branch and bound; the graphs are small)."""
-    if not edges:
+        edges = sorted({tuple(sorted(c.agents)) for c, rank in zip(node.conflicts, node.classes) if rank == 2})
+        if self.heuristic == "cg":
+            return vertex_cover(edges)  # type: ignore[arg-type]
+        if self.heuristic == "wdg":
+            return weighted_cover({(a, b): self._pair_delta(node, a, b) for a, b in edges})
         return 0
-    a, b = edges[0]
-    without_a = [e for e in edges if a not in e]
-    without_b = [e for e in edges if b not in e]
-    return 1 + min(_vertex_cover(without_a), _vertex_cover(without_b))
+
+    def _pair_delta(self, node: Node, a: int, b: int) -> int:
+        """How much more the pair costs when planned jointly under the node's
+        constraints than alone: a two-agent CBS, cached per pair and constraint
+        sets. Its best open bound is kept if it runs out of nodes (still a lower
+        bound); at least 1, since the pair has a cardinal conflict."""
+        key = (a, b, node.constraints[a], node.constraints[b])
+        known = self._deltas.get(key)
+        if known is not None:
+            return known
+        pair = (a, b)
+        alone = rest_time(node.paths[a]) + rest_time(node.paths[b])
+        counter = itertools.count()
+        heap = [(alone, next(counter), (node.constraints[a], node.constraints[b]), (node.paths[a], node.paths[b]))]
+        bound = alone + 1
+        for _ in range(PAIR_NODES):
+            if not heap:
+                bound = alone + UNSOLVABLE  # no joint plan: the node has no solution at all
+                break
+            cost, _, constraints, paths = heapq.heappop(heap)
+            conflicts = detect(list(paths))
+            if not conflicts:
+                bound = cost
+                break
+            for local, (kind, about, cell, t, to) in self._branches(conflicts[0]):
+                agent = pair[local]
+                mine = constraints[local] + ((kind, pair[about], cell, t, to),)
+                path = self._plan(agent, mine, None)
+                if path is not None:
+                    both = (mine, constraints[1]) if local == 0 else (constraints[0], mine)
+                    plans = (path, paths[1]) if local == 0 else (paths[0], path)
+                    heapq.heappush(heap, (rest_time(plans[0]) + rest_time(plans[1]), next(counter), both, plans))
+        else:
+            bound = heap[0][0] if heap else alone + UNSOLVABLE
+        self._deltas[key] = max(1, bound - alone)
+        return self._deltas[key]

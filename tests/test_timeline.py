@@ -1,0 +1,92 @@
+"""The array index of plans against ``detect`` run pair by pair, and its soft
+obstacles against a reservation table filled path by path."""
+
+from __future__ import annotations
+
+import random
+
+import numpy as np
+import pytest
+
+from harness.model import GridMap
+from harness.search import ReservationTable
+from harness.search.conflicts import Conflict, detect
+from harness.search.timeline import Timeline
+
+
+def random_plans(rng: random.Random, size: int, agents: int) -> list[list[tuple[int, int]]]:
+    """Random walks (waits included) on an open square with distinct last cells."""
+    while True:
+        plans = []
+        for _ in range(agents):
+            cell = (rng.randrange(size), rng.randrange(size))
+            plan = [cell]
+            for _ in range(rng.randrange(0, 9)):
+                r, c = plan[-1]
+                options = [(r, c)] + [(r + dr, c + dc) for dr, dc in ((1, 0), (-1, 0), (0, 1), (0, -1))
+                                      if 0 <= r + dr < size and 0 <= c + dc < size]  # fmt: skip
+                plan.append(rng.choice(options))
+            plans.append(plan)
+        if len({p[-1] for p in plans}) == agents:
+            return plans
+
+
+def key(c: Conflict) -> tuple:  # type: ignore[type-arg]
+    return (c.time, c.kind, c.cells, c.agents, c.resting)
+
+
+@pytest.mark.parametrize("seed", range(40))
+def test_conflicts_of_one_plan_match_pairwise_detection(seed: int) -> None:
+    rng = random.Random(seed)
+    plans = random_plans(rng, 3, 5)  # crowded: triples, swaps and target conflicts happen
+    timeline = Timeline(plans, 3, 3)
+    for agent in range(len(plans)):
+        expected = set()
+        for other in range(len(plans)):
+            if other == agent:
+                continue
+            lo, hi = sorted((agent, other))
+            for c in detect([plans[lo], plans[hi]]):
+                rest = None if c.resting is None else (lo, hi)[c.resting]
+                expected.add((c.time, c.kind, c.cells, (lo, hi)[c.agents[0]] if c.kind == "target" else lo,
+                              (lo, hi)[c.agents[1]] if c.kind == "target" else hi, rest))  # fmt: skip
+        got = {(c.time, c.kind, c.cells, *c.agents, c.resting) for c in timeline.conflicts_of(agent, plans[agent])}
+        assert got == expected
+        # Against the full detection, which now names every pair.
+        assert got == {(c.time, c.kind, c.cells, *c.agents, c.resting) for c in detect(plans) if agent in c.agents}
+
+
+@pytest.mark.parametrize("seed", range(10))
+def test_a_longer_new_plan_is_checked_to_its_end(seed: int) -> None:
+    rng = random.Random(seed)
+    plans = random_plans(rng, 3, 4)
+    timeline = Timeline(plans, 3, 3)
+    longer = [plans[0][0]] * (timeline.positions.shape[1] + 3) + plans[0]  # waiting first: a later moving part
+    changed = [longer] + plans[1:]
+    assert {key(c) for c in timeline.conflicts_of(0, longer)} == {key(c) for c in detect(changed) if 0 in c.agents}
+
+
+@pytest.mark.parametrize("seed", range(10))
+def test_soft_obstacles_equal_a_reservation_table_of_the_others(seed: int) -> None:
+    rng = random.Random(seed)
+    plans = random_plans(rng, 4, 5)
+    grid = GridMap("open", np.ones((4, 4), dtype=bool))
+    timeline = Timeline(plans, 4, 4)
+    for agent in range(len(plans)):
+        table = ReservationTable(grid)
+        for other, plan in enumerate(plans):
+            if other != agent:
+                table.reserve_path(_trimmed(plan))
+        vertex, edge, forever, _ = timeline.avoiding(agent).soft_tables()
+        want_vertex, want_edge, want_forever, _ = table.soft_tables()
+        assert vertex == want_vertex
+        assert edge == {k for k in want_edge if (k // 16) % 16 != k % 16}  # the table also lists waits
+        assert forever == want_forever
+
+
+def _trimmed(plan: list[tuple[int, int]]) -> list[tuple[int, int]]:
+    """The plan up to the moment it comes to rest (what a planner returns)."""
+    end = len(plan)
+    while end > 1 and plan[end - 2] == plan[-1]:
+        end -= 1
+    return plan[:end]
