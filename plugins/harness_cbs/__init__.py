@@ -1,7 +1,7 @@
 """Conflict-Based Search (``cbs``): the optimal, fully centralized reference.
 
 ``variant=improved`` (default) adds MDD-based conflict prioritisation,
-bypassing and the CG heuristic; ``variant=basic`` is plain CBS as the paper
+bypassing, a conflict-avoidance table and the WDG (or CG) heuristic; ``variant=basic`` is plain CBS as the paper
 describes it. Both handle target conflicts so that the result stays optimal
 under stay-at-target.
 """
@@ -16,7 +16,7 @@ from harness.search import DeadlineExceeded
 
 from .search import CBS, NodeLimit
 
-__version__ = "0.2.0"
+__version__ = "0.3.0"
 
 
 class ConflictBasedSearch(Solver):
@@ -24,7 +24,7 @@ class ConflictBasedSearch(Solver):
     version = __version__
     central = True
     parameters = {
-        "variant": Parameter("improved", "'improved' (prioritised conflicts, bypass, CG heuristic) or 'basic'",
+        "variant": Parameter("improved", "'improved' (prioritised conflicts, bypass, heuristic) or 'basic'",
                              choices=("improved", "basic")),
         "heuristic": Parameter("wdg", "high-level heuristic of the improved variant: 'wdg' (weighted pairwise "
                                "dependencies), 'cg' (cardinal conflict graph) or 'none'", choices=("wdg", "cg", "none")),

@@ -3,12 +3,13 @@
 The high level searches a tree of constraint sets; the low level is the core's
 space-time A*. Target conflicts (an agent walking through another's goal after
 that agent has arrived) branch as in Li et al. (2019): either the resting agent
-arrives later, or the other keeps off that goal from then on; the two branches
+comes to rest later, or the other keeps off that goal from then on; the two branches
 cover every solution, so the search stays optimal. The improved variant adds
 a conflict-avoidance table in the low level (among cheapest paths, the one
 meeting the other agents' paths least), conflict prioritisation through MDDs
-(cardinal, then semi-cardinal), bypassing, and the CG heuristic (minimum vertex
-cover of the cardinal conflict graph).
+(cardinal, then semi-cardinal), bypassing, and the WDG or CG heuristic
+(vertex covers of the cardinal conflict graph, weighted by each pair's extra
+cost or not; ``cover.py``).
 """
 
 from __future__ import annotations

@@ -1,0 +1,220 @@
+"""Experiment files: which instances, which solvers with which limits, how often.
+
+An experiment is a TOML file (``experiments/`` has ready ones; the fields are
+documented in ``experiments/README.md``). Loading checks every field and names
+the file and field of the first mistake, so a sweep never starts half-right.
+Expanding it gives the runs: one per (solver, instance, repetition).
+"""
+
+from __future__ import annotations
+
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable
+
+from . import plugins
+from .errors import HarnessError
+from .interfaces import Dataset, Solver
+from .model import Instance
+from .selection import Selection, instances, parse_list
+from .store import RunKey
+
+
+@dataclass(frozen=True)
+class InstanceBlock:
+    map: str
+    agents: tuple[int, ...]
+    scen_type: str = "random"
+    scenarios: tuple[int, ...] | None = None  # scenario files by number, or
+    generate: int | None = None  # this many seeded instances from ``seed`` on
+    seed: int = 1
+
+
+@dataclass(frozen=True)
+class SolverEntry:
+    solver: str
+    label: str
+    time_limit: float
+    params: dict[str, Any] = field(default_factory=dict)
+    max_agents: int | None = None  # larger instances are not run (the paper stops CBS early)
+
+
+@dataclass(frozen=True)
+class Experiment:
+    path: Path
+    name: str
+    dataset: str
+    blocks: tuple[InstanceBlock, ...]
+    solvers: tuple[SolverEntry, ...]
+    repetitions: int = 1
+    memory_limit_mb: int | None = 8192
+    description: str = ""
+
+
+@dataclass(frozen=True)
+class Job:
+    """One run to make: everything a worker needs, and the key it is stored under."""
+
+    key: RunKey
+    solver_cls: type[Solver]
+    params: dict[str, Any]
+    instance: Instance
+    time_limit: float
+    memory_limit_mb: int | None
+    seed: int
+    label: str
+
+
+TOP = {"name", "description", "dataset", "repetitions", "memory_limit_mb", "instances", "solvers"}
+BLOCK = {"map", "agents", "scen_type", "scenarios", "generate", "seed"}
+SOLVER = {"solver", "label", "time_limit", "params", "max_agents"}
+
+
+def load(path: str | Path) -> Experiment:
+    path = Path(path)
+    try:
+        data = tomllib.loads(path.read_text())
+    except FileNotFoundError:
+        raise HarnessError(f"{path}: no such experiment file") from None
+    except (OSError, UnicodeDecodeError) as error:
+        raise HarnessError(f"{path}: cannot be read ({error})") from None
+    except tomllib.TOMLDecodeError as error:
+        raise HarnessError(f"{path}: not valid TOML ({error})") from None
+    where = _Where(path)
+    where.unknown(data, TOP, "")
+    blocks = data.get("instances")
+    if not isinstance(blocks, list) or not blocks:
+        raise where.error("instances", "needs at least one [[instances]] table")
+    solvers = data.get("solvers")
+    if not isinstance(solvers, list) or not solvers:
+        raise where.error("solvers", "needs at least one [[solvers]] table")
+    memory = where.integer(data, "memory_limit_mb", "", 8192, minimum=0)
+    experiment = Experiment(
+        path=path,
+        name=where.text(data, "name", "", path.stem),
+        description=where.text(data, "description", "", ""),
+        dataset=where.text(data, "dataset", "", "movingai"),
+        repetitions=where.integer(data, "repetitions", "", 1, minimum=1),
+        memory_limit_mb=memory or None,
+        blocks=tuple(_block(where, b, f"instances[{i}].") for i, b in enumerate(blocks)),
+        solvers=tuple(_solver(where, s, f"solvers[{i}].") for i, s in enumerate(solvers)),
+    )
+    labels = [s.label for s in experiment.solvers]
+    if len(set(labels)) != len(labels):
+        duplicate = next(label for label in labels if labels.count(label) > 1)
+        raise where.error("solvers", f"two entries are labelled {duplicate!r}; give each a distinct label")
+    return experiment
+
+
+def _block(where: _Where, data: Any, prefix: str) -> InstanceBlock:
+    if not isinstance(data, dict):
+        raise where.error(prefix.rstrip("."), "must be a table")
+    where.unknown(data, BLOCK, prefix)
+    if "map" not in data:
+        raise where.error(prefix + "map", "is required")
+    if "scenarios" in data and "generate" in data:
+        raise where.error(prefix + "generate", "give either scenarios or generate, not both")
+    scen_type = where.text(data, "scen_type", prefix, "random")
+    if scen_type not in ("random", "even"):
+        raise where.error(prefix + "scen_type", f"must be 'random' or 'even', got {scen_type!r}")
+    generate = where.integer(data, "generate", prefix, None, minimum=1)
+    return InstanceBlock(
+        map=where.text(data, "map", prefix, ""),
+        agents=where.counts(data, "agents", prefix),
+        scen_type=scen_type,
+        scenarios=where.counts(data, "scenarios", prefix) if "scenarios" in data else (None if generate else (1,)),
+        generate=generate,
+        seed=where.integer(data, "seed", prefix, 1, minimum=0),
+    )
+
+
+def _solver(where: _Where, data: Any, prefix: str) -> SolverEntry:
+    if not isinstance(data, dict):
+        raise where.error(prefix.rstrip("."), "must be a table")
+    where.unknown(data, SOLVER, prefix)
+    name = where.text(data, "solver", prefix, "")
+    if not name:
+        raise where.error(prefix + "solver", "is required (a solver plugin name, see `harness plugins`)")
+    limit = data.get("time_limit")
+    if isinstance(limit, bool) or not isinstance(limit, (int, float)) or limit <= 0:
+        raise where.error(prefix + "time_limit", f"must be a positive number of seconds, got {limit!r}")
+    params = data.get("params", {})
+    if not isinstance(params, dict):
+        raise where.error(prefix + "params", "must be a table of solver parameters")
+    return SolverEntry(name, where.text(data, "label", prefix, name), float(limit), dict(params),
+                       where.integer(data, "max_agents", prefix, None, minimum=1))  # fmt: skip
+
+
+class _Where:
+    """Field checks that name the file and the field."""
+
+    def __init__(self, path: Path) -> None:
+        self.path = path
+
+    def error(self, name: str, problem: str) -> HarnessError:
+        return HarnessError(f"{self.path}: {name}: {problem}")
+
+    def unknown(self, data: dict[str, Any], known: set[str], prefix: str) -> None:
+        for key in data:
+            if key not in known:
+                raise self.error(prefix + key, f"unknown field (known: {', '.join(sorted(known))})")
+
+    def text(self, data: dict[str, Any], key: str, prefix: str, default: str) -> str:
+        value = data.get(key, default)
+        if not isinstance(value, str):
+            raise self.error(prefix + key, f"must be a string, got {value!r}")
+        return value
+
+    def integer(self, data: dict[str, Any], key: str, prefix: str, default: int | None, minimum: int) -> Any:
+        value = data.get(key, default)
+        if value is None:
+            return None
+        if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
+            raise self.error(prefix + key, f"must be an integer of at least {minimum}, got {value!r}")
+        return value
+
+    def counts(self, data: dict[str, Any], key: str, prefix: str) -> tuple[int, ...]:
+        value = data.get(key)
+        if isinstance(value, str):
+            try:
+                values = parse_list(prefix + key, value)
+            except HarnessError as error:
+                raise self.error(prefix + key, str(error).split(": ", 1)[1]) from None
+        elif isinstance(value, list) and value and all(isinstance(v, int) and not isinstance(v, bool) for v in value):
+            values = value
+        else:
+            raise self.error(prefix + key, f"must be a list of integers or a range like '10:100:10', got {value!r}")
+        if not values or min(values) < 1:
+            raise self.error(prefix + key, f"values must be at least 1, got {value!r}")
+        return tuple(values)
+
+
+def jobs(experiment: Experiment, notify: Callable[[str], None] = lambda line: None) -> list[Job]:
+    """Every run of the experiment, solvers' parameters and instances checked up front."""
+    try:
+        source: Dataset = plugins.get_dataset(experiment.dataset)(notify=notify)
+    except HarnessError as error:
+        raise HarnessError(f"{experiment.path}: dataset: {error}") from None
+    chosen: list[Instance] = []
+    for i, block in enumerate(experiment.blocks):
+        selection = Selection([block.map], list(block.agents), block.scen_type, block.scenarios, block.generate, block.seed)
+        try:
+            chosen.extend(instances(source, selection, notify))
+        except HarnessError as error:
+            raise HarnessError(f"{experiment.path}: instances[{i}]: {error}") from None
+    result: list[Job] = []
+    for i, entry in enumerate(experiment.solvers):
+        try:
+            solver_cls = plugins.get_solver(entry.solver)
+            params = solver_cls(**entry.params).params
+        except HarnessError as error:
+            raise HarnessError(f"{experiment.path}: solvers[{i}]: {error}") from None
+        for instance in chosen:
+            if entry.max_agents is not None and instance.agents > entry.max_agents:
+                continue
+            for seed in range(experiment.repetitions):
+                key = RunKey(solver_cls.name, solver_cls.version, params, instance.provenance, entry.time_limit, seed)
+                result.append(Job(key, solver_cls, params, instance, entry.time_limit, experiment.memory_limit_mb,
+                                  seed, entry.label))  # fmt: skip
+    return result
