@@ -18,7 +18,7 @@ def mdd(grid: GridMap, start: Cell, goal: Cell, cost: int, table: ReservationTab
     width, cells = grid.width, grid.height * grid.width
     h = distance_table(grid, goal)
     source, target = start[0] * width + start[1], goal[0] * width + goal[1]
-    if h[source] < 0 or h[source] > cost or table.earliest_rest(goal) > cost:
+    if h[source] < 0 or h[source] > cost or table.earliest_rest(goal) > cost or cost > table.latest_rest:
         return None
     vertex, edge, forever = table._vertex, table._edge, table._forever  # noqa: SLF001  (same library)
     neighbors = grid.neighbors

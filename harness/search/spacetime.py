@@ -38,6 +38,8 @@ class ReservationTable:
         self._forever: dict[int, int] = {}  # cell -> first t of a block that never ends
         self._last: dict[int, int] = {}  # cell -> last finite blocked t
         self._rest_after = -1  # the agent may not come to rest at its goal at or before this
+        #: The agent must have come to rest at its goal by this timestep.
+        self.latest_rest = INFINITY
         #: The last timestep any time-bounded constraint mentions.
         self.horizon = 0
 
@@ -74,6 +76,11 @@ class ReservationTable:
         earlier (a length constraint: CBS's branch for an agent that parks too early)."""
         self._rest_after = max(self._rest_after, t)
         self.horizon = max(self.horizon, t + 1)
+
+    def require_rest_by(self, t: int) -> None:
+        """The agent must come to rest at its goal at ``t`` or earlier (CBS's
+        other branch of a target conflict, which keeps the two branches disjoint)."""
+        self.latest_rest = min(self.latest_rest, t)
 
     def reserve_path(self, path: Sequence[Cell], start_time: int = 0, rest: bool = True) -> None:
         """Make another agent's path an obstacle: its cells, its swaps, and its
@@ -156,13 +163,15 @@ def space_time_astar(
     earliest_rest = start_time
     if park:
         earliest_rest = max(start_time, table.earliest_rest(goal))
-        if earliest_rest >= INFINITY:
+        if earliest_rest >= INFINITY or earliest_rest > table.latest_rest:
             return None
     vertex, edge, forever = table._vertex, table._edge, table._forever
     neighbors = grid.neighbors
     soft_vertex, soft_edge, soft_forever, soft_horizon = avoid.soft_tables() if avoid is not None else (None, None, None, 0)
     settle = max(table.horizon, soft_horizon) + 1  # from here on all look the same
     limit = max_time if max_time is not None else settle + cells + 1
+    if park and table.latest_rest < limit:
+        limit = table.latest_rest  # no arrival later than this counts
     # States are ``t * stride + cell``; the extra index ``early`` is the goal
     # while a stay there began before ``earliest_rest``: staying on from such a
     # stay would come to rest too early, so only a fresh arrival ends the search.

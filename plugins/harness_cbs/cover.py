@@ -66,6 +66,8 @@ def _component_cover(vertices: list[int], neighbours: dict[int, dict[int, int]])
         u = order[i]
         top = max((w for v, w in neighbours[u].items() if v not in value), default=0)
         for x in range(needs[u], max(needs[u], top) + 1):
+            if steps[0] > BUDGET:
+                break
             value[u] = x
             search(i + 1, spent + x)
         del value[u]

@@ -30,7 +30,7 @@ from harness.search.conflicts import Conflict, at, detect, rest_time
 
 # A constraint: (kind, about, cell, t, to): "v" keep off cell at t; "e" do not
 # move cell -> to between t and t+1; "from" keep off cell from t on; "rest" do
-# not come to rest at the goal (cell) at t or before.
+# not come to rest at the goal (cell) at t or before; "by" come to rest there by t.
 Constraint = tuple[str, int, Cell, int, Cell | None]
 CLASSES = ("non-cardinal", "semi-cardinal", "cardinal")
 
@@ -93,9 +93,11 @@ class CBS:
             # agent against it and checks only that agent's new plan.
             grid = self.instance.grid
             timeline = Timeline(node.paths, grid.width, grid.height)
-            for agent, constraint in self._branches(conflict):
+            for agent, constraint, kept in self._branches(conflict):
                 constraints = list(node.constraints)
                 constraints[agent] = constraints[agent] + (constraint,)
+                if kept is not None:  # a constraint the other agent's current path already meets
+                    constraints[kept[0]] = constraints[kept[0]] + (kept[1],)
                 path = self._plan(agent, constraints[agent], timeline.avoiding(agent) if self.improved else None)
                 if path is None:
                     continue
@@ -133,19 +135,22 @@ class CBS:
         return node
 
     @staticmethod
-    def _branches(conflict: Conflict) -> list[tuple[int, Constraint]]:
+    def _branches(conflict: Conflict) -> list[tuple[int, Constraint, tuple[int, Constraint] | None]]:
+        """Per child: the agent to replan, its new constraint, and optionally a
+        constraint for the other agent that its current path already meets."""
         a, b = conflict.agents
         t = conflict.time
         if conflict.kind == "vertex":
             cell = conflict.cells[0]
-            return [(a, ("v", b, cell, t, None)), (b, ("v", a, cell, t, None))]
+            return [(a, ("v", b, cell, t, None), None), (b, ("v", a, cell, t, None), None)]
         if conflict.kind == "edge":
             cell, following = conflict.cells  # b moves cell -> following, a the other way
-            return [(a, ("e", b, following, t, cell)), (b, ("e", a, cell, t, following))]
+            return [(a, ("e", b, following, t, cell), None), (b, ("e", a, cell, t, following), None)]
         goal = conflict.cells[0]  # a rests at goal; b is there at t
         # Either a comes to rest later than t (it may still pass its goal before),
-        # or b keeps off a's goal from t on: every solution keeps one of the two.
-        return [(a, ("rest", b, goal, t, None)), (b, ("from", a, goal, t, None))]
+        # or a rests by t and b keeps off a's goal from t on: every solution keeps
+        # exactly one of the two, so the children share no solution.
+        return [(a, ("rest", b, goal, t, None), None), (b, ("from", a, goal, t, None), (a, ("by", b, goal, t, None)))]
 
     def _table(self, constraints: tuple[Constraint, ...]) -> ReservationTable:
         table = ReservationTable(self.instance.grid)
@@ -156,6 +161,8 @@ class CBS:
                 table.block_edge(cell, to, t)  # type: ignore[arg-type]
             elif kind == "rest":
                 table.forbid_rest_until(t)
+            elif kind == "by":
+                table.require_rest_by(t)
             else:
                 table.block_from(cell, t)
         return table
@@ -213,17 +220,22 @@ class CBS:
         return node.conflicts[node.classes.index(rank)]
 
     def _heuristic(self, node: Node) -> int:
-        """A vertex cover of the graph of agents joined by cardinal conflicts:
-        unit weights (CG) or each pair's exact extra cost (WDG)."""
+        """A vertex cover of the conflict graph: CG covers the pairs joined by
+        cardinal conflicts with unit weights; WDG covers every conflicting pair
+        weighted by its exact extra cost (at least 1 where the conflict is cardinal)."""
         node.classes = [CLASSES.index(self._classify(node, c)) for c in node.conflicts]
         edges = sorted({tuple(sorted(c.agents)) for c, rank in zip(node.conflicts, node.classes) if rank == 2})
         if self.heuristic == "cg":
             return vertex_cover(edges)  # type: ignore[arg-type]
         if self.heuristic == "wdg":
-            return weighted_cover({(a, b): self._pair_delta(node, a, b) for a, b in edges})
+            pairs = sorted({tuple(sorted(c.agents)) for c in node.conflicts})
+            weights = {(a, b): self._pair_delta(node, a, b, 1 if (a, b) in edges else 0) for a, b in pairs}
+            if max(weights.values(), default=0) >= UNSOLVABLE:
+                return UNSOLVABLE  # a pair with no joint plan: nothing below this node solves
+            return weighted_cover({pair: w for pair, w in weights.items() if w > 0})
         return 0
 
-    def _pair_delta(self, node: Node, a: int, b: int) -> int:
+    def _pair_delta(self, node: Node, a: int, b: int, at_least: int = 1) -> int:
         """How much more the pair costs when planned jointly under the node's
         constraints than alone: a two-agent CBS, cached per pair and constraint
         sets. Its best open bound is kept if it runs out of nodes (still a lower
@@ -231,7 +243,7 @@ class CBS:
         key = (a, b, node.constraints[a], node.constraints[b])
         known = self._deltas.get(key)
         if known is not None:
-            return known
+            return max(at_least, known)
         pair = (a, b)
         alone = rest_time(node.paths[a]) + rest_time(node.paths[b])
         counter = itertools.count()
@@ -246,15 +258,19 @@ class CBS:
             if not conflicts:
                 bound = cost
                 break
-            for local, (kind, about, cell, t, to) in self._branches(conflicts[0]):
+            for local, (kind, about, cell, t, to), kept in self._branches(conflicts[0]):
                 agent = pair[local]
                 mine = constraints[local] + ((kind, pair[about], cell, t, to),)
                 path = self._plan(agent, mine, None)
                 if path is not None:
-                    both = (mine, constraints[1]) if local == 0 else (constraints[0], mine)
+                    theirs = constraints[1 - local]
+                    if kept is not None:
+                        k_kind, k_about, k_cell, k_t, k_to = kept[1]
+                        theirs = theirs + ((k_kind, pair[k_about], k_cell, k_t, k_to),)
+                    both = (mine, theirs) if local == 0 else (theirs, mine)
                     plans = (path, paths[1]) if local == 0 else (paths[0], path)
                     heapq.heappush(heap, (rest_time(plans[0]) + rest_time(plans[1]), next(counter), both, plans))
         else:
             bound = heap[0][0] if heap else alone + UNSOLVABLE
-        self._deltas[key] = max(1, bound - alone)
-        return self._deltas[key]
+        self._deltas[key] = bound - alone
+        return max(at_least, bound - alone)
