@@ -1,0 +1,56 @@
+"""``harness table``: the paper-style table of a results file."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import click
+from rich.console import Console
+
+from .. import render
+from ..errors import HarnessError
+from ..store import ResultStore
+from ..tables import build
+
+
+def _split(text: str | None) -> list[str]:
+    return [part.strip() for part in text.split(",") if part.strip()] if text else []
+
+
+@click.command("table")
+@click.argument("results", type=click.Path(dir_okay=False))
+@click.option("--by", default="map,agents", show_default=True, help="Row fields: map, agents, or both.")
+@click.option("--group", help="Agent ranges pooled into one row, e.g. 10-30,40-60,70-90,100,128.")
+@click.option("--solvers", help="Methods (columns) to show, in order; default: all in the results.")
+@click.option("--metrics", default="SR,MS,IU", show_default=True, help="Any of SR, MS, SOC, IU, runtime.")
+@click.option("--relative-to", help="Show IU as N-times this method's IU (the paper's style).")
+@click.option("--spread", type=click.Choice(["std", "ci"]), help="Add the standard deviation or a 95 % CI half-width.")
+@click.option("--compare", type=click.Choice(["paper"]), help="Put the IC-MAPF paper's Table 1 beside the measured values.")
+@click.option("--format", "fmt", default="rich", show_default=True,
+              type=click.Choice(["rich", "md", "csv", "latex", "json"]))  # fmt: skip
+def command(results: str, by: str, group: str | None, solvers: str | None, metrics: str, relative_to: str | None,
+            spread: str | None, compare: str | None, fmt: str) -> None:  # fmt: skip
+    """Print RESULTS as a table: rows by map and agents, a column group per method."""
+    if not Path(results).is_file():
+        raise HarnessError(f"{results}: no such results file")
+    with ResultStore(results) as store:
+        runs = list(store.runs())
+    table = build(runs, tuple(_split(by)), group, _split(solvers) or None, tuple(_split(metrics)), relative_to, spread,
+                  compare == "paper")  # fmt: skip
+    if not table.rows:
+        raise HarnessError(f"{results}: no runs of the chosen solvers")
+    title = f"{results}: {len(runs)} runs" + (" beside the IC-MAPF paper's Table 1" if compare else "")
+    if fmt == "rich":
+        console = Console()
+        wide = 24 * len(table.by) + 12 * len(render.columns(table))
+        if not console.is_terminal:
+            console = Console(width=max(console.width, wide))  # a file or pipe: never squeeze the columns
+        console.print(render.to_rich(table, title))
+    elif fmt == "md":
+        click.echo(render.to_markdown(table), nl=False)
+    elif fmt == "csv":
+        click.echo(render.to_csv(table), nl=False)
+    elif fmt == "latex":
+        click.echo(render.to_latex(table, title), nl=False)
+    else:
+        click.echo(render.to_json(table), nl=False)

@@ -1,0 +1,176 @@
+"""A results table as text: rich (terminal), Markdown, CSV, LaTeX (booktabs) or JSON.
+
+Every format shows the same numbers; the best value of each metric in a row is
+bold where the format has bold (rich, Markdown, LaTeX) and flagged in JSON.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+from typing import Any
+
+from rich.table import Table as RichTable
+
+from .tables import HIGHER_IS_BETTER, Table
+
+ARROW = {"SR": "↑", "MS": "↓", "SOC": "↓", "IU": "↓", "runtime": "↓"}
+LATEX_ARROW = {"SR": r"$\uparrow$", "MS": r"$\downarrow$", "SOC": r"$\downarrow$", "IU": r"$\downarrow$",
+               "runtime": r"$\downarrow$"}  # fmt: skip
+DIGITS = {"SR": 0, "MS": 1, "SOC": 1, "IU": 1, "runtime": 2}
+
+
+def columns(table: Table) -> list[tuple[str, str, str]]:
+    """``(method, metric, part)``; part is ``value``, ``paper`` or ``diff``."""
+    out = []
+    for method in table.methods:
+        for metric in table.metrics:
+            out.append((method, metric, "value"))
+            if table.paper and metric in ("SR", "MS", "IU"):
+                out.extend([(method, metric, "paper"), (method, metric, "diff")])
+    return out
+
+
+def _number(value: float | None, metric: str) -> str:
+    return "-" if value is None else f"{value:.{DIGITS[metric]}f}"
+
+
+def cell_text(table: Table, row: tuple[str, ...], method: str, metric: str, part: str, pm: str = "±") -> str:
+    measured = table.cells.get((row, method), {}).get(metric)
+    published = table.paper.get((row, method), {}).get(metric)
+    if part == "paper":
+        return _number(published, metric)
+    if part == "diff":
+        if measured is None or measured.mean is None or published is None:
+            return "-"
+        return f"{measured.mean - published:+.{DIGITS[metric]}f}"
+    if measured is None or measured.mean is None:
+        return "-"
+    if metric == "IU" and table.relative_to and method != table.relative_to:
+        reference = table.cells.get((row, table.relative_to), {}).get("IU")
+        if reference is None or not reference.mean:
+            return "-"
+        text = f"{measured.mean / reference.mean:.1f}x"
+        if table.spread and measured.spread is not None:
+            text += f" {pm} {measured.spread / reference.mean:.1f}x"  # in units of the reference, like the value
+        return text
+    text = _number(measured.mean, metric)
+    if table.spread and measured.spread is not None:
+        text += f" {pm} {measured.spread:.{DIGITS[metric]}f}"
+    return text
+
+
+def _heading(method: str, metric: str, part: str, arrows: dict[str, str]) -> str:
+    name = {"value": metric + arrows[metric], "paper": f"{metric} paper", "diff": f"{metric} Δ"}[part]
+    return f"{method} {name}"
+
+
+def _labels(table: Table) -> list[str]:
+    return [f if f != "agents" else "agents" for f in table.by]
+
+
+def to_rich(table: Table, title: str) -> RichTable:
+    out = RichTable(title=title)
+    for label in _labels(table):
+        out.add_column(label, no_wrap=True)
+    for method, metric, part in columns(table):
+        out.add_column(_heading(method, metric, part, ARROW), justify="right")
+    for row in table.rows:
+        cells = []
+        for method, metric, part in columns(table):
+            text = cell_text(table, row, method, metric, part)
+            bold = part == "value" and method in table.best(row, metric) and text != "-"
+            cells.append(f"[bold]{text}[/bold]" if bold else text)
+        out.add_row(*row, *cells)
+    return out
+
+
+def to_markdown(table: Table) -> str:
+    head = [*_labels(table), *(_heading(m, k, p, ARROW) for m, k, p in columns(table))]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for row in table.rows:
+        cells = []
+        for method, metric, part in columns(table):
+            text = cell_text(table, row, method, metric, part)
+            bold = part == "value" and method in table.best(row, metric) and text != "-"
+            cells.append(f"**{text}**" if bold else text)
+        lines.append("| " + " | ".join([*row, *cells]) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def to_csv(table: Table) -> str:
+    buffer = io.StringIO()
+    writer = csv.writer(buffer, lineterminator="\n")
+    writer.writerow([*_labels(table), *(_heading(m, k, p, {k: "" for k in ARROW}) for m, k, p in columns(table))])
+    for row in table.rows:
+        writer.writerow([*row, *(cell_text(table, row, m, k, p, pm="+-") for m, k, p in columns(table))])
+    return buffer.getvalue()
+
+
+LATEX_SPECIAL = {"\\": r"\textbackslash{}", "&": r"\&", "%": r"\%", "_": r"\_", "#": r"\#", "$": r"\$",
+                 "{": r"\{", "}": r"\}", "~": r"\textasciitilde{}", "^": r"\textasciicircum{}"}  # fmt: skip
+
+
+def _latex_escape(text: str) -> str:
+    return "".join(LATEX_SPECIAL.get(char, char) for char in text)
+
+
+def to_latex(table: Table, caption: str = "") -> str:
+    """A booktabs table: one column group per method, ``\\cmidrule`` under each."""
+    cols = columns(table)
+    per_method = len(cols) // max(1, len(table.methods))
+    keys = len(table.by)
+    lines = [r"\begin{table}[t]", r"\centering", r"\begin{tabular}{" + "l" * keys + "r" * len(cols) + "}", r"\toprule"]
+    groups = [rf"\multicolumn{{{per_method}}}{{c}}{{{_latex_escape(m)}}}" for m in table.methods]
+    lines.append(" & " * keys + " & ".join(groups) + r" \\")
+    rules = []
+    for i in range(len(table.methods)):
+        first = keys + 1 + i * per_method
+        rules.append(rf"\cmidrule(lr){{{first}-{first + per_method - 1}}}")
+    lines.append(" ".join(rules))
+    names = {"value": lambda k: k + LATEX_ARROW[k], "paper": lambda k: f"{k} (paper)", "diff": lambda k: rf"{k} $\Delta$"}
+    heads = [_latex_escape(label) for label in _labels(table)] + [names[p](k) for _, k, p in cols]
+    lines.append(" & ".join(heads) + r" \\")
+    lines.append(r"\midrule")
+    for row in table.rows:
+        cells = []
+        for method, metric, part in cols:
+            text = _latex_escape(cell_text(table, row, method, metric, part, pm="PLUSMINUS"))
+            text = text.replace("PLUSMINUS", r"$\pm$")
+            if metric == "IU" and part == "value":
+                text = text.replace("x", r"$\times$")
+            if part == "value" and method in table.best(row, metric) and text != "-":
+                text = rf"\textbf{{{text}}}"
+            cells.append(text)
+        lines.append(" & ".join([*(_latex_escape(v) for v in row), *cells]) + r" \\")
+    lines += [r"\bottomrule", r"\end{tabular}"]
+    if caption:
+        lines.append(rf"\caption{{{_latex_escape(caption)}}}")
+    lines.append(r"\end{table}")
+    return "\n".join(lines) + "\n"
+
+
+def to_json(table: Table) -> str:
+    rows: list[dict[str, Any]] = []
+    for row in table.rows:
+        entry: dict[str, Any] = dict(zip(table.by, row))
+        methods: dict[str, Any] = {}
+        for method in table.methods:
+            values: dict[str, Any] = {}
+            for metric in table.metrics:
+                measured = table.cells.get((row, method), {}).get(metric)
+                values[metric] = {
+                    "mean": measured.mean if measured else None,
+                    "spread": measured.spread if measured else None,
+                    "n": measured.n if measured else 0,
+                    "best": method in table.best(row, metric),
+                }
+                if table.paper and metric in ("SR", "MS", "IU"):
+                    values[metric]["paper"] = table.paper.get((row, method), {}).get(metric)
+            methods[method] = values
+        entry["methods"] = methods
+        rows.append(entry)
+    meta = {"by": list(table.by), "metrics": list(table.metrics), "methods": table.methods,
+            "higher_is_better": sorted(HIGHER_IS_BETTER), "spread": table.spread, "relative_to": table.relative_to}  # fmt: skip
+    return json.dumps({**meta, "rows": rows}, indent=2) + "\n"
