@@ -74,3 +74,68 @@ def write_visualizer(instance: Instance, paths: Sequence[AgentPath], solver: str
         cells = "".join(f"({c},{r})," for r, c in (position(p, t) for p in paths))
         lines.append(f"{t}:{cells}")
     return "\n".join(lines) + "\n"
+
+
+# --- MAPF tracker (mapf.info) plans ------------------------------------------------------------
+
+#: Motion letters: up is y - 1 (one row up), down y + 1, left x - 1, right x + 1.
+MOVES = {(-1, 0): "u", (1, 0): "d", (0, -1): "l", (0, 1): "r", (0, 0): "w"}
+TRACKER_FIELDS = ("map_name", "scen_type", "type_id", "agents", "solution_cost", "solution_plan")
+_RUN = re.compile(r"(\d*)([udlrw])")
+
+
+def tracker_plan(path: AgentPath, rle: bool = False) -> str:
+    """One agent's motion string, up to the moment it comes to rest at its goal."""
+    end = len(path) - 1
+    while end > 0 and path[end - 1] == path[-1]:
+        end -= 1
+    letters = []
+    for (r0, c0), (r1, c1) in zip(path[:end], path[1 : end + 1]):
+        move = MOVES.get((r1 - r0, c1 - c0))
+        if move is None:
+            raise ValueError(f"not a unit move: {(r0, c0)} -> {(r1, c1)}")
+        letters.append(move)
+    text = "".join(letters)
+    if not rle:
+        return text
+    encoded, i = [], 0
+    while i < len(text):
+        j = i
+        while j < len(text) and text[j] == text[i]:
+            j += 1
+        encoded.append(f"{j - i if j - i > 1 else ''}{text[i]}")
+        i = j
+    return "".join(encoded)
+
+
+def read_tracker_plan(text: str, start: tuple[int, int]) -> list[tuple[int, int]]:
+    """The cells a motion string (plain or run-length encoded) visits from ``start``."""
+    compact = text.strip()
+    position_in_text, cells = 0, [start]
+    step = {letter: delta for delta, letter in MOVES.items()}
+    for match in _RUN.finditer(compact):
+        if match.start() != position_in_text:
+            break
+        position_in_text = match.end()
+        for _ in range(int(match[1] or 1)):
+            dr, dc = step[match[2]]
+            r, c = cells[-1]
+            cells.append((r + dr, c + dc))
+    if position_in_text != len(compact):
+        raise HarnessError(f"motion string {text!r}: unexpected {compact[position_in_text:][:10]!r}")
+    return cells
+
+
+def tracker_row(instance: Instance, paths: Sequence[AgentPath], rle: bool = False) -> dict[str, str]:
+    """One submission row: the instance named as the tracker names it, and a plan per agent."""
+    p = instance.provenance
+    if p.scen is None or p.scen_type is None:
+        raise HarnessError(f"{p.label}: the MAPF tracker takes MovingAI scenario instances, not generated ones")
+    return {
+        "map_name": p.map,
+        "scen_type": p.scen_type,
+        "type_id": str(p.scen),
+        "agents": str(instance.agents),
+        "solution_cost": str(sum(costs(paths, instance.goals))),
+        "solution_plan": "\n".join(tracker_plan(path, rle) for path in paths),
+    }

@@ -1,0 +1,73 @@
+"""``harness export``: stored solutions in the formats other tools read."""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+from pathlib import Path
+
+import click
+
+from ..errors import HarnessError
+from ..formats import TRACKER_FIELDS, tracker_row, write_visualizer
+from ..report import run_json
+from ..store import ResultStore
+from ..stored import StoredRun, select
+
+
+@click.command("export")
+@click.argument("results", type=click.Path(dir_okay=False))
+@click.option("--run", "run_id", type=int, help="Id of one run (see `harness run --json` or the json export).")
+@click.option("--all", "everything", is_flag=True, help="Every solved run.")
+@click.option("--format", "fmt", required=True, type=click.Choice(["visualizer", "tracker", "json"]))
+@click.option("--rle", is_flag=True, help="Tracker plans run-length encoded (5r2d instead of rrrrrdd).")
+@click.option("--out", help="File to write; for --all --format visualizer a folder (one file per run). Default: stdout.")
+def command(results: str, run_id: int | None, everything: bool, fmt: str, rle: bool, out: str | None) -> None:
+    """Write solutions of RESULTS as mapf-visualizer text, MAPF tracker CSV or JSON."""
+    if not Path(results).is_file():
+        raise HarnessError(f"{results}: no such results file")
+    with ResultStore(results) as store:
+        runs = select(store, run_id, everything)
+    solved = [r for r in runs if r.paths is not None]
+    if run_id is not None and not solved:
+        raise HarnessError(f"--run {run_id}: this run has no solution ({runs[0].row['status']})")
+    if fmt == "visualizer":
+        if len(solved) > 1:
+            if not out:
+                raise HarnessError("--all --format visualizer writes one file per run: give --out FOLDER")
+            folder = Path(out)
+            folder.mkdir(parents=True, exist_ok=True)
+            for run in solved:
+                (folder / f"run-{run.id}.txt").write_text(_visualizer(run))
+            click.echo(f"Wrote {len(solved)} files to {folder}", err=True)
+            return
+        _emit(_visualizer(solved[0]) if solved else "", out)
+    elif fmt == "tracker":
+        buffer = io.StringIO()
+        writer = csv.DictWriter(buffer, TRACKER_FIELDS, lineterminator="\n")
+        writer.writeheader()
+        if everything:
+            generated = [r for r in solved if r.row["scen"] is None]
+            if generated:
+                click.echo(f"Skipped {len(generated)} runs on generated instances: the tracker takes scenario instances",
+                           err=True)  # fmt: skip
+            solved = [r for r in solved if r.row["scen"] is not None]
+        for run in solved:
+            writer.writerow(tracker_row(run.instance, run.paths, rle))  # type: ignore[arg-type]
+        _emit(buffer.getvalue(), out)
+    else:
+        lines = [json.dumps({**run_json(r.row, reused=False), "paths": r.paths}) for r in runs]
+        _emit("\n".join(lines) + "\n", out)
+
+
+def _visualizer(run: StoredRun) -> str:
+    comp_time = round(1000 * run.row["runtime_s"])
+    return write_visualizer(run.instance, run.paths, run.row["solver"], comp_time)  # type: ignore[arg-type]
+
+
+def _emit(text: str, out: str | None) -> None:
+    if out:
+        Path(out).write_text(text)
+    else:
+        click.echo(text, nl=False)

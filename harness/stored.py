@@ -1,0 +1,45 @@
+"""A stored run brought back: its row, the instance it ran on, its solution
+and its ledger. Exports and animations start here."""
+
+from __future__ import annotations
+
+import sqlite3
+from dataclasses import dataclass
+
+from . import plugins
+from .errors import HarnessError
+from .ledger import InformationLedger
+from .model import Instance
+from .store import ResultStore, unpack_ledger, unpack_paths
+
+
+@dataclass
+class StoredRun:
+    row: sqlite3.Row
+    instance: Instance
+    paths: list[list[tuple[int, int]]] | None
+    ledger: InformationLedger | None
+
+    @property
+    def id(self) -> int:
+        return int(self.row["id"])
+
+
+def rebuild(row: sqlite3.Row) -> Instance:
+    """The instance a run was made on, from its provenance (through its dataset plugin)."""
+    dataset = plugins.get_dataset(row["dataset"])()
+    if row["scen"] is not None:
+        return dataset.scenario(row["map"], row["scen_type"], row["scen"], row["agents"])
+    return dataset.generated(row["map"], row["agents"], row["seed"])
+
+
+def select(store: ResultStore, run_id: int | None, everything: bool, option: str = "--run") -> list[StoredRun]:
+    """The run with ``run_id``, or every run with ``everything``."""
+    if (run_id is None) == (not everything):
+        raise HarnessError(f"give {option} ID or --all")
+    rows = list(store.runs())
+    if run_id is not None:
+        rows = [r for r in rows if r["id"] == run_id]
+        if not rows:
+            raise HarnessError(f"{option} {run_id}: no run with this id in {store.path}")
+    return [StoredRun(r, rebuild(r), unpack_paths(r["solution"]), unpack_ledger(r["ledger"])) for r in rows]
