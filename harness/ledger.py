@@ -26,6 +26,7 @@ class Disclosure:
     recipient: int
     kind: str
     items: np.ndarray  # shape (n, 4), int32: about, row, col, timestep
+    at: int = -1  # the timestep the disclosure is about (a conflict's time), -1 if the method does not say
 
     @property
     def information_units(self) -> int:
@@ -43,8 +44,9 @@ class InformationLedger:
         self.agents = agents
         self._disclosures: list[Disclosure] = []
 
-    def disclose(self, recipient: int, kind: str, items: Iterable[Sequence[int]]) -> Disclosure:
-        """Record that ``recipient`` is given ``items`` (each ``(about, row, col, t)``).
+    def disclose(self, recipient: int, kind: str, items: Iterable[Sequence[int]], at: int = -1) -> Disclosure:
+        """Record that ``recipient`` is given ``items`` (each ``(about, row, col, t)``);
+        ``at`` is the timestep it concerns, for animations (a conflict's time).
 
         Items about the recipient itself are not other-agent information and are
         refused, so a method cannot inflate or blur its count by accident.
@@ -58,7 +60,7 @@ class InformationLedger:
             raise ValueError("each disclosed item is (about, row, col, timestep)")
         if np.any(rows[:, 0] == recipient):
             raise ValueError(f"agent {recipient} cannot be disclosed its own state")
-        disclosure = Disclosure(recipient, kind, rows)
+        disclosure = Disclosure(recipient, kind, rows, at)
         self._disclosures.append(disclosure)
         return disclosure
 
@@ -80,8 +82,8 @@ class InformationLedger:
         kinds = sorted({d.kind for d in self._disclosures})
         code = {k: i for i, k in enumerate(kinds)}
         heads = np.array(
-            [(d.recipient, code[d.kind], d.information_units) for d in self._disclosures], dtype=np.int32
-        ).reshape(-1, 3)
+            [(d.recipient, code[d.kind], d.information_units, d.at) for d in self._disclosures], dtype=np.int32
+        ).reshape(-1, 4)
         items = (
             np.concatenate([d.items for d in self._disclosures])
             if self._disclosures
@@ -94,8 +96,10 @@ class InformationLedger:
         ledger = cls(int(arrays["agents"][0]))
         kinds = [str(k) for k in arrays["kinds"]]
         offset = 0
-        for recipient, kind, count in arrays["heads"]:
+        for head in arrays["heads"]:
+            recipient, kind, count = head[:3]
+            at = int(head[3]) if len(head) > 3 else -1  # stores written before ``at`` existed
             rows = arrays["items"][offset : offset + count]
             offset += int(count)
-            ledger._disclosures.append(Disclosure(int(recipient), kinds[int(kind)], rows))
+            ledger._disclosures.append(Disclosure(int(recipient), kinds[int(kind)], rows, at))
         return ledger

@@ -66,6 +66,7 @@ class Coordinator:
         self.repairs: Counter[int] = Counter()
         self.resolved: Counter[str] = Counter()
         self.attempts: Counter[str] = Counter()
+        self._alert_time = -1  # the conflict being resolved: what each alert is stamped with
         stats.update(resolved_by_tier=self.resolved, attempts_by_tier=self.attempts, deferred=0, phases=0, repairs=0, iterations=0)
 
     # --- the pipeline ----------------------------------------------------------------
@@ -104,6 +105,7 @@ class Coordinator:
                 return
             self.stats["iterations"] += 1
             conflict = conflicts[0]
+            self._alert_time = conflict.time
             chosen = self._resolve(conflict, conflicts)
             if chosen is not None:
                 self._defer(chosen)
@@ -117,6 +119,10 @@ class Coordinator:
             if path is not None:
                 self._commit(agent, path, count=False)
         self.deferred.clear()
+
+    def _disclose(self, agent: int, kind: str, items: Any) -> Disclosure:
+        """An alert to ``agent``, stamped with the time of the conflict being resolved."""
+        return self.ledger.disclose(agent, kind, items, at=self._alert_time)
 
     # --- S3: control ---------------------------------------------------------------------
 
@@ -178,7 +184,7 @@ class Coordinator:
             parked = self.occupancy.resting.get(cell)
             if parked is not None and parked[0] != agent and t0 >= parked[1]:
                 seen.add((parked[0], cell))
-        occupied = self.ledger.disclose(agent, "occupancy", [(o, r, c, -1) for o, (r, c) in sorted(seen)])
+        occupied = self._disclose(agent, "occupancy", [(o, r, c, -1) for o, (r, c) in sorted(seen)])
         actor = self.agents[agent]
         for route in actor.parking_routes(t0, occupied, radius):
             for wait in range(wait_max + 1):
@@ -210,7 +216,7 @@ class Coordinator:
                 return False
             # Each cell to avoid until just after the collision seen there: one IU per cell.
             items = [(o, r, c, last) for (r, c), (o, last) in sorted(fresh.items())]
-            cells.append(self.ledger.disclose(agent, "static-cells", items))
+            cells.append(self._disclose(agent, "static-cells", items))
             known |= set(fresh)
         return False
 
@@ -233,7 +239,7 @@ class Coordinator:
                 if first <= reach:
                     path = self.occupancy.paths[other]
                     items = [(other, *at(path, t), t) for t in range(first, reach + 1)]
-                    sent.append(self.ledger.disclose(agent, "dynamic-subpath", items))
+                    sent.append(self._disclose(agent, "dynamic-subpath", items))
                     shown[other] = reach
             points = self._replan_window(agent, conflict, t0, end, forever, static, sent)
             if points is None:
@@ -287,7 +293,7 @@ class Coordinator:
             items += [(m, s[0], s[1], t0), (m, g[0], g[1], end)]
         if len(items) > self.settings.joint_budget * self.scale:
             return False  # too crowded for a small local problem: nothing is disclosed
-        self.ledger.disclose(agent, "joint-window", items)
+        self._disclose(agent, "joint-window", items)
         table = ReservationTable(self.grid)
         reserve_subpaths(table, subpaths)
         segments = joint_astar(self.grid, starts, targets, t0, table, allowed, limit,
@@ -317,7 +323,7 @@ class Coordinator:
         if "static" not in memo:
             other = next(a for a in conflict.agents if a != agent)
             items = [(other, r, c, -1) for r, c in conflict.cells]  # both cells of a swap
-            memo["static"] = self.ledger.disclose(agent, "static-cells", items)
+            memo["static"] = self._disclose(agent, "static-cells", items)
         return memo["static"], forever
 
     def _replan_window(self, agent: int, conflict: Conflict, t0: int, end: int, forever: bool, static: Any,
