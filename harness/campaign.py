@@ -10,7 +10,7 @@ from . import plugins
 from .interfaces import Solver
 from .ledger import InformationLedger
 from .model import Instance
-from .runner import RunResult, run_isolated
+from .runner import RunResult, preload, run_isolated
 from .store import ResultStore, RunKey
 
 Event = Callable[[str, Instance, "sqlite3.Row | None"], None]
@@ -42,6 +42,7 @@ def run_all(
 ) -> list[tuple[sqlite3.Row, bool]]:
     """Rows for every instance, in order, with whether each was reused from the store."""
     resolved = solver_cls(**params).params  # unknown or malformed parameters fail before any run
+    preload([solver_cls.__module__])
     done: list[tuple[sqlite3.Row, bool]] = []
     for instance in instances:
         key = RunKey(solver_cls.name, solver_cls.version, resolved, instance.provenance, time_limit, seed)

@@ -13,6 +13,7 @@ import multiprocessing
 import os
 import resource
 import signal
+import sys
 import time
 import traceback
 from dataclasses import dataclass, field
@@ -26,6 +27,17 @@ from .validate import validate
 
 _context = multiprocessing.get_context("forkserver")
 _context.set_forkserver_preload(["harness.runner"])
+
+
+def preload(modules: list[str]) -> None:
+    """Have the fork server import, once, ``modules`` (the solvers about to run)
+    and every package this process has imported so far. Each run's child re-runs
+    the main module's imports (multiprocessing does, outside ``__main__``
+    guards); with them already in the server they cost nothing. Effective only
+    before this process's first run starts the server."""
+    loaded = {name.split(".")[0] for name, module in list(sys.modules.items())
+              if getattr(module, "__file__", None) and not name.startswith("_")}  # fmt: skip
+    _context.set_forkserver_preload(["harness.runner", *modules, *sorted(loaded - set(modules))])
 
 #: Statuses a run can end with.
 STATUSES = ("solved", "unsolved", "infeasible", "timeout", "invalid", "error", "out-of-memory")

@@ -20,7 +20,7 @@ from typing import Any, Callable, Iterable
 from .campaign import measure
 from .errors import HarnessError
 from .experiment import Job
-from .runner import RunResult, limit_threads, run_isolated
+from .runner import RunResult, limit_threads, preload, run_isolated
 from .store import ResultStore
 
 
@@ -143,6 +143,7 @@ def run_sweep(jobs: Iterable[Job], store: ResultStore, backend: Backend, on_even
     """Run every job not yet recorded; record each as it finishes."""
     todo, seen = [], set()
     all_jobs = list(jobs)
+    preload(sorted({job.solver_cls.__module__ for job in all_jobs}))
     progress = Progress({}, backend.slots)
     for job in all_jobs:
         progress.labels.setdefault(job.label, Tally()).total += 1
