@@ -9,7 +9,7 @@ instance of a small built-in map), run through the full path a sweep uses
 called directly in this process. Overhead = wall time per run minus the
 solver's own time as the child measured it.
 
-``scaling``: the same CPU-bound runs (IC-MAPF, random-32-32-20 scenarios 1-2,
+``scaling``: the same CPU-bound runs (IC-MAPF, random-32-32-20 scenarios 1-4,
 60-100 agents) swept with 1 and 2 workers, on local threads and on a local Dask
 cluster; speed-up = 1-worker wall time / 2-worker wall time.
 """
@@ -36,7 +36,7 @@ name = "scaling"
 [[instances]]
 map = "random-32-32-20"
 agents = "60:100:10"
-scenarios = "1:2"
+scenarios = "1:4"
 [[solvers]]
 solver = "icmapf"
 time_limit = 120

@@ -80,3 +80,18 @@ def test_gif_has_a_frame_per_timestep(results: Path, tmp_path: Path) -> None:
         assert image.n_frames == max(len(p) for p in paths)
     user_error(harness("show", str(results), "--run", str(row["id"]), "--out", str(tmp_path / "a.mp4")),
                f"--out {tmp_path / 'a.mp4'}: the animation is written as .gif or .svg")  # fmt: skip
+
+
+def test_missing_extras_are_one_line(results: Path, tmp_path: Path, monkeypatch) -> None:  # type: ignore[no-untyped-def]
+    import sys
+
+    monkeypatch.setitem(sys.modules, "matplotlib", None)  # as if the plot extra were not installed
+    monkeypatch.setitem(sys.modules, "PIL", None)
+    user_error(harness("plot", str(results), "--out", str(tmp_path)), "plots need the plot extra: pip install 'mapf-harness[plot]'")
+    user_error(harness("show", str(results), "--run", "1", "--out", str(tmp_path / "a.gif")),
+               "GIF animations need Pillow: pip install 'mapf-harness[plot]' (or write .svg)")  # fmt: skip
+    monkeypatch.setitem(sys.modules, "distributed", None)
+    from harness.sweep import DaskBackend
+
+    with pytest.raises(Exception, match=r"--dask needs the dask extra"):
+        DaskBackend("local", 1)
