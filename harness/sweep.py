@@ -166,6 +166,7 @@ def run_sweep(jobs: Iterable[Job], store: ResultStore, backend: Backend, on_even
         while pending:
             progress.running = min(len(pending), backend.slots)
             done, pending = backend.wait(pending)
+            progress.running = min(len(pending), backend.slots)
             for future in done:
                 job = futures.pop(future)
                 tally = progress.labels[job.label]
