@@ -20,7 +20,8 @@ from harness.search import detect
 from harness_cbs import ConflictBasedSearch
 from harness_cbs.search import CBS
 
-CONFIGS = {"wdg": {}, "cg": {"heuristic": "cg"}, "no-heuristic": {"heuristic": "none"}, "basic": {"variant": "basic"}}
+CONFIGS = {"wdg": {}, "cg": {"heuristic": "cg"}, "no-heuristic": {"heuristic": "none"}, "no-corridor": {"corridor": False},
+           "basic": {"variant": "basic"}}  # fmt: skip
 configs = pytest.mark.parametrize("config", list(CONFIGS.values()), ids=list(CONFIGS))
 
 
@@ -150,6 +151,21 @@ def test_corridor_swap_with_a_bay(config: dict) -> None:  # type: ignore[type-ar
     truth = brute_force_soc(g, list(inst.starts), list(inst.goals))
     output, _, _ = solve(inst, **config)
     assert output.status == "solved" and sum_of_costs(output.paths, inst.goals) == truth
+
+
+@pytest.mark.parametrize("agents", [2, 3])
+def test_corridor_reasoning_splits_once_and_stays_optimal(agents: int) -> None:
+    # Two rooms joined by a five-cell corridor; agents 0 and 1 must cross it in
+    # opposite directions, so one waits for the other (agent 2 crosses too).
+    g = grid("...@@@@@...", "...........", "...@@@@@...")
+    starts, goals = [(0, 0), (0, 10), (2, 1)][:agents], [(2, 10), (2, 0), (0, 9)][:agents]
+    inst = instance(g, starts, goals)
+    truth = brute_force_soc(g, starts, goals)
+    with_corridors, _, stats = solve(inst)
+    without, _, plain = solve(inst, corridor=False)
+    assert sum_of_costs(with_corridors.paths, inst.goals) == sum_of_costs(without.paths, inst.goals) == truth
+    assert stats["corridor_splits"] >= 1 and "corridor_splits" not in plain
+    assert stats["hl_expanded"] < plain["hl_expanded"]
 
 
 def test_agrees_with_pymapf_cbs() -> None:

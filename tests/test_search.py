@@ -276,3 +276,15 @@ def test_mdd_layers_are_the_cells_of_all_cheapest_paths(seed: int) -> None:
     assert layers is not None and paths
     assert layers == [{p[t] for p in paths} for t in range(cost + 1)]
     assert mdd(g, start, goal, cost - 1, table) is None if cost else True
+
+
+def test_corridors_are_chains_of_two_neighbour_cells_between_open_ends() -> None:
+    from harness.search.corridor import corridor
+
+    g = grid("...@@@@@...", "...........", "...@@@@@...")
+    found = corridor(g, (1, 5))
+    assert found is not None
+    assert found.interior == {(1, c) for c in range(3, 8)} and set(found.ends) == {(1, 2), (1, 8)} and found.length == 6
+    assert corridor(g, (1, 1)) is None  # an open cell
+    assert corridor(grid("@@@", "...", "@@@"), (1, 1)) is None  # both ways end in a dead end
+    assert corridor(grid("...", ".@.", "..."), (1, 0)) is None  # a ring: no ends

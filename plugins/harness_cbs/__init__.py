@@ -16,7 +16,7 @@ from harness.search import DeadlineExceeded
 
 from .search import CBS, NodeLimit
 
-__version__ = "0.3.0"
+__version__ = "0.4.0"
 
 
 class ConflictBasedSearch(Solver):
@@ -28,6 +28,7 @@ class ConflictBasedSearch(Solver):
                              choices=("improved", "basic")),
         "heuristic": Parameter("wdg", "high-level heuristic of the improved variant: 'wdg' (weighted pairwise "
                                "dependencies), 'cg' (cardinal conflict graph) or 'none'", choices=("wdg", "cg", "none")),
+        "corridor": Parameter(True, "corridor reasoning (improved variant): one split for a head-on meeting in a corridor"),
         "max_nodes": Parameter(300_000, "constraint-tree nodes generated before giving up (bounds memory)"),
     }
 
@@ -36,7 +37,8 @@ class ConflictBasedSearch(Solver):
         if proof:
             return SolverOutput("infeasible", message=proof)
         search = CBS(instance, context.ledger, context.deadline, context.stats,
-                     self.params["variant"] == "improved", self.params["max_nodes"], self.params["heuristic"])  # fmt: skip
+                     self.params["variant"] == "improved", self.params["max_nodes"], self.params["heuristic"],
+                     self.params["corridor"])  # fmt: skip
         try:
             paths = search.solve()
         except DeadlineExceeded:

@@ -26,11 +26,13 @@ from harness.search import DeadlineExceeded, ReservationTable, mdd, space_time_a
 from harness.search.timeline import SoftObstacles, Timeline
 
 from .cover import vertex_cover, weighted_cover
+from .symmetry import corridor_split
 from harness.search.conflicts import Conflict, at, detect, rest_time
 
 # A constraint: (kind, about, cell, t, to): "v" keep off cell at t; "e" do not
 # move cell -> to between t and t+1; "from" keep off cell from t on; "rest" do
-# not come to rest at the goal (cell) at t or before; "by" come to rest there by t.
+# not come to rest at the goal (cell) at t or before; "by" come to rest there by t;
+# "range" keep off cell at every timestep 0..t (corridor reasoning).
 Constraint = tuple[str, int, Cell, int, Cell | None]
 CLASSES = ("non-cardinal", "semi-cardinal", "cardinal")
 
@@ -55,9 +57,9 @@ class Node:
 
 class CBS:
     def __init__(self, instance: Instance, ledger: InformationLedger, deadline: float, stats: dict[str, Any],
-                 improved: bool, max_nodes: int, heuristic: str = "wdg") -> None:  # fmt: skip
+                 improved: bool, max_nodes: int, heuristic: str = "wdg", corridors: bool = True) -> None:  # fmt: skip
         self.instance, self.ledger, self.deadline, self.stats = instance, ledger, deadline, stats
-        self.improved, self.max_nodes, self.heuristic = improved, max_nodes, heuristic
+        self.improved, self.max_nodes, self.heuristic, self.corridors = improved, max_nodes, heuristic, corridors
         self._deltas: dict[tuple[int, int, tuple[Constraint, ...], tuple[Constraint, ...]], int] = {}
         self.counters: dict[str, int] = {"expansions": 0}
         self._mdds: dict[tuple[int, tuple[Constraint, ...], int], list[set[Cell]] | None] = {}
@@ -79,7 +81,7 @@ class CBS:
         counter = itertools.count()
         heap = [(root.cost + root.h, len(root.conflicts), next(counter), root)]
         while heap:
-            _, _, _, node = heapq.heappop(heap)
+            *_, node = heapq.heappop(heap)
             if time.monotonic() > self.deadline:
                 raise DeadlineExceeded
             if not node.conflicts:
@@ -93,7 +95,7 @@ class CBS:
             # agent against it and checks only that agent's new plan.
             grid = self.instance.grid
             timeline = Timeline(node.paths, grid.width, grid.height)
-            for agent, constraint, kept in self._branches(conflict):
+            for agent, constraint, kept in self._split(node, conflict):
                 constraints = list(node.constraints)
                 constraints[agent] = constraints[agent] + (constraint,)
                 if kept is not None:  # a constraint the other agent's current path already meets
@@ -103,8 +105,8 @@ class CBS:
                     continue
                 paths = list(node.paths)
                 paths[agent] = path
-                kept = [c for c in node.conflicts if agent not in c.agents]
-                found = sorted(kept + timeline.conflicts_of(agent, path), key=lambda c: (c.time, c.agents))
+                others = [c for c in node.conflicts if agent not in c.agents]
+                found = sorted(others + timeline.conflicts_of(agent, path), key=lambda c: (c.time, c.agents))
                 child = self._node(tuple(constraints), paths, found)
                 if (self.improved and child.cost == node.cost and len(child.conflicts) < len(node.conflicts)):
                     # Bypass: the same cost with fewer conflicts; keep it instead of branching.
@@ -133,6 +135,29 @@ class CBS:
         if self.improved and node.conflicts:
             node.h = self._heuristic(node)
         return node
+
+    def _split(self, node: Node, conflict: Conflict) -> list[tuple[int, Constraint, tuple[int, Constraint] | None]]:
+        """Corridor reasoning where it applies (improved variant), else ``_branches``."""
+        if self.improved and self.corridors:
+            inst = self.instance
+            split = corridor_split(inst.grid, conflict, node.paths, inst.starts, inst.goals,
+                                   lambda agent, cell, avoid: self._arrival(node, agent, cell, avoid))  # fmt: skip
+            if split is not None:
+                self.stats["corridor_splits"] = self.stats.get("corridor_splits", 0) + 1
+                (a, exit_a, last_a), (b, exit_b, last_b) = split
+                return [(a, ("range", b, exit_a, last_a, None), None), (b, ("range", a, exit_b, last_b, None), None)]
+        return self._branches(conflict)
+
+    def _arrival(self, node: Node, agent: int, cell: Cell, avoid: frozenset[Cell] | None) -> int | None:
+        """The earliest time ``agent`` can be at ``cell`` under its constraints, outside ``avoid``."""
+        grid = self.instance.grid
+        allowed = None
+        if avoid:
+            blocked = {r * grid.width + c for r, c in avoid}
+            allowed = {i for i in range(grid.width * grid.height) if grid.neighbors[i] and i not in blocked}
+        path = space_time_astar(grid, self.instance.starts[agent], cell, self._table(node.constraints[agent]),
+                                park=False, deadline=self.deadline, allowed=allowed, counters=self.counters)  # fmt: skip
+        return None if path is None else len(path) - 1
 
     @staticmethod
     def _branches(conflict: Conflict) -> list[tuple[int, Constraint, tuple[int, Constraint] | None]]:
@@ -163,6 +188,8 @@ class CBS:
                 table.forbid_rest_until(t)
             elif kind == "by":
                 table.require_rest_by(t)
+            elif kind == "range":
+                table.block_window(cell, 0, t)
             else:
                 table.block_from(cell, t)
         return table
