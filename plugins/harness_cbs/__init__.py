@@ -1,7 +1,8 @@
 """Conflict-Based Search (``cbs``): the optimal, fully centralized reference.
 
 ``variant=improved`` (default) adds MDD-based conflict prioritisation,
-bypassing, a conflict-avoidance table and the WDG (or CG) heuristic; ``variant=basic`` is plain CBS as the paper
+bypassing, a conflict-avoidance table, the WDG (or CG) heuristic and corridor
+reasoning; ``variant=basic`` is plain CBS as the paper
 describes it. Both handle target conflicts so that the result stays optimal
 under stay-at-target.
 """

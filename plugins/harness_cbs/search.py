@@ -9,7 +9,7 @@ a conflict-avoidance table in the low level (among cheapest paths, the one
 meeting the other agents' paths least), conflict prioritisation through MDDs
 (cardinal, then semi-cardinal), bypassing, and the WDG or CG heuristic
 (vertex covers of the cardinal conflict graph, weighted by each pair's extra
-cost or not; ``cover.py``).
+cost or not; ``cover.py``), and corridor reasoning (``symmetry.py``).
 """
 
 from __future__ import annotations
