@@ -67,7 +67,17 @@ def _heading(method: str, metric: str, part: str, arrows: dict[str, str]) -> str
 
 
 def _labels(table: Table) -> list[str]:
-    return [f if f != "agents" else "agents" for f in table.by]
+    return list(table.by)
+
+
+def _marked(table: Table, row: tuple[str, ...], mark: str, close: str, pm: str = "±") -> list[str]:
+    """The row's cells, each best value wrapped in ``mark ... close``."""
+    cells = []
+    for method, metric, part in columns(table):
+        text = cell_text(table, row, method, metric, part, pm)
+        bold = part == "value" and method in table.best(row, metric) and text != "-"
+        cells.append(f"{mark}{text}{close}" if bold else text)
+    return cells
 
 
 def to_rich(table: Table, title: str) -> RichTable:
@@ -77,12 +87,7 @@ def to_rich(table: Table, title: str) -> RichTable:
     for method, metric, part in columns(table):
         out.add_column(_heading(method, metric, part, ARROW), justify="right")
     for row in table.rows:
-        cells = []
-        for method, metric, part in columns(table):
-            text = cell_text(table, row, method, metric, part)
-            bold = part == "value" and method in table.best(row, metric) and text != "-"
-            cells.append(f"[bold]{text}[/bold]" if bold else text)
-        out.add_row(*row, *cells)
+        out.add_row(*row, *_marked(table, row, "[bold]", "[/bold]"))
     return out
 
 
@@ -90,12 +95,7 @@ def to_markdown(table: Table) -> str:
     head = [*_labels(table), *(_heading(m, k, p, ARROW) for m, k, p in columns(table))]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for row in table.rows:
-        cells = []
-        for method, metric, part in columns(table):
-            text = cell_text(table, row, method, metric, part)
-            bold = part == "value" and method in table.best(row, metric) and text != "-"
-            cells.append(f"**{text}**" if bold else text)
-        lines.append("| " + " | ".join([*row, *cells]) + " |")
+        lines.append("| " + " | ".join([*row, *_marked(table, row, "**", "**")]) + " |")
     return "\n".join(lines) + "\n"
 
 

@@ -88,22 +88,16 @@ def random_instance(rng: random.Random, rows: int, cols: int, agents: int, densi
 @configs
 @pytest.mark.parametrize("seed", range(25))
 def test_optimal_against_brute_force(seed: int, config: dict) -> None:  # type: ignore[type-arg]
-    rng = random.Random(seed)
-    inst = random_instance(rng, 3, 4, 3 if seed % 2 else 2, 0.15)
-    truth = brute_force_soc(inst.grid, list(inst.starts), list(inst.goals))
-    output, _, _ = solve(inst, **config)
-    if truth is None:
-        assert output.status in ("infeasible", "timeout")
-    else:
-        assert output.status == "solved", output.message
-        assert sum_of_costs(output.paths, inst.goals) == truth
+    agrees_with_brute_force(random_instance(random.Random(seed), 3, 4, 3 if seed % 2 else 2, 0.15), config)
 
 
 @configs
 @pytest.mark.parametrize("seed", range(12))
 def test_optimal_against_brute_force_when_crowded(seed: int, config: dict) -> None:  # type: ignore[type-arg]
-    rng = random.Random(500 + seed)
-    inst = random_instance(rng, 4, 4, 3, 0.25)
+    agrees_with_brute_force(random_instance(random.Random(500 + seed), 4, 4, 3, 0.25), config)
+
+
+def agrees_with_brute_force(inst, config: dict) -> None:  # type: ignore[no-untyped-def, type-arg]
     truth = brute_force_soc(inst.grid, list(inst.starts), list(inst.goals))
     output, _, _ = solve(inst, **config)
     if truth is None:

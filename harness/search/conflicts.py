@@ -37,7 +37,8 @@ def at(path: Sequence[Cell], t: int) -> Cell:
 
 
 def detect(paths: Sequence[Sequence[Cell]]) -> list[Conflict]:
-    """All conflicts, every pair of agents in each, earliest first. One pass over each path's moving part plus
+    """All conflicts, earliest first, naming every pair of agents involved (three
+    agents on one cell give three conflicts). One pass over each path's moving part plus
     a table of resting agents: O(sum of path lengths)."""
     rests = [rest_time(p) for p in paths]
     resting: dict[Cell, tuple[int, int]] = {p[-1]: (a, rests[a]) for a, p in enumerate(paths)}

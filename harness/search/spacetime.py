@@ -18,7 +18,7 @@ from ..model import Cell, GridMap
 from .distance import distance_table
 
 if TYPE_CHECKING:
-    from .occupancy import Occupancy
+    from .timeline import SoftObstacles
 
 INFINITY = 1 << 60
 
@@ -135,7 +135,7 @@ def space_time_astar(
     allowed: set[int] | None = None,
     salt: int | None = None,
     counters: dict[str, int] | None = None,
-    avoid: ReservationTable | Occupancy | None = None,
+    avoid: ReservationTable | SoftObstacles | None = None,
 ) -> list[Cell] | None:
     """A shortest path (fewest timesteps) from ``start`` at ``start_time`` to ``goal``.
 
@@ -149,8 +149,8 @@ def space_time_astar(
     by index, so agents with different salts spread over equally short routes.
     ``counters["expansions"]`` is increased by the states expanded. ``avoid``
     holds soft obstacles (other agents' current paths): among the shortest
-    paths, one meeting the fewest of them is returned (a ``ReservationTable`` or
-    an ``Occupancy`` kept with ``soft=True``).
+    paths, one meeting the fewest of them is returned (a ``ReservationTable``,
+    or a ``Timeline``'s ``SoftObstacles``).
     """
     table = reservations or ReservationTable(grid)
     width, cells = grid.width, grid.height * grid.width

@@ -23,11 +23,11 @@ from typing import Any
 from harness import InformationLedger, Instance
 from harness.model import Cell
 from harness.search import DeadlineExceeded, ReservationTable, mdd, space_time_astar
+from harness.search.conflicts import Conflict, at, detect, rest_time
 from harness.search.timeline import SoftObstacles, Timeline
 
 from .cover import vertex_cover, weighted_cover
 from .symmetry import corridor_split
-from harness.search.conflicts import Conflict, at, detect, rest_time
 
 # A constraint: (kind, about, cell, t, to): "v" keep off cell at t; "e" do not
 # move cell -> to between t and t+1; "from" keep off cell from t on; "rest" do
@@ -266,7 +266,7 @@ class CBS:
         """How much more the pair costs when planned jointly under the node's
         constraints than alone: a two-agent CBS, cached per pair and constraint
         sets. Its best open bound is kept if it runs out of nodes (still a lower
-        bound); at least 1, since the pair has a cardinal conflict."""
+        bound); at least ``at_least`` (1 when the pair has a cardinal conflict)."""
         key = (a, b, node.constraints[a], node.constraints[b])
         known = self._deltas.get(key)
         if known is not None:
