@@ -98,3 +98,17 @@ def test_kill_9_mid_run_loses_only_runs_in_flight(movingai, tmp_path: Path) -> N
     assert len(rows) == 30
     assert len({r["run_key"] for r in rows}) == 30
     assert {(r["scen"], r["agents"]) for r in rows} == {(s, n) for s in (1, 2, 3) for n in range(10, 101, 10)}
+
+
+def test_a_ledger_stored_before_disclosure_times_still_loads() -> None:
+    import numpy as np
+
+    from harness.ledger import InformationLedger
+
+    old = {"agents": np.array([3]), "kinds": np.array(["occupancy"]), "heads": np.array([[1, 0, 2]], dtype=np.int32),
+           "items": np.array([[0, 4, 5, -1], [2, 4, 6, 7]], dtype=np.int32)}  # fmt: skip
+    (disclosure,) = InformationLedger.from_arrays(old)
+    assert (disclosure.recipient, disclosure.kind, disclosure.at, disclosure.information_units) == (1, "occupancy", -1, 2)
+    ledger = InformationLedger(3)
+    ledger.disclose(2, "occupancy", [(0, 1, 1, -1)], at=9)
+    assert [d.at for d in InformationLedger.from_arrays(ledger.to_arrays())] == [9]
