@@ -32,7 +32,7 @@ PAPER_SR = {("random-32-32-20", 10): 100, ("random-32-32-20", 20): 100, ("random
 
 
 def peer(dataset, limit: float) -> list[str]:  # type: ignore[no-untyped-def]
-    lines = [f"| agents | scen | ours s | pymapf s | ratio | SOC ours / pymapf |", "|---|---|---|---|---|---|"]
+    lines = ["| agents | scen | ours s | pymapf s | ratio | SOC ours / pymapf |", "|---|---|---|---|---|---|"]
     ratios, ours_solved, theirs_solved = [], 0, 0
     for agents in (10, 15, 20, 25, 30):
         for scen in (1, 2, 3, 4, 5):

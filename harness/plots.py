@@ -19,7 +19,7 @@ from statistics import mean, stdev
 from typing import Any
 
 from .errors import HarnessError
-from .tables import method_names
+from .tables import metric_values, method_names
 
 PANELS = (("SR", "success rate (%)"), ("MS", "makespan (timesteps)"), ("IU", "information units (log)"),
           ("runtime", "runtime (s)"))  # fmt: skip
@@ -42,11 +42,7 @@ def _series(members: list[sqlite3.Row], metric: str) -> tuple[float, float] | No
     if metric == "SR":
         p = sum(r["status"] == "solved" for r in members) / len(members)
         return 100 * p, 100 * 1.96 * math.sqrt(p * (1 - p) / len(members))
-    if metric == "runtime":
-        values = [r["runtime_s"] for r in members]
-    else:
-        column = "makespan" if metric == "MS" else "information_units"
-        values = [r[column] for r in members if r["status"] == "solved" and r[column] is not None]
+    values = metric_values(members, metric)
     if not values:
         return None
     return mean(values), stdev(values) if len(values) > 1 else 0.0
@@ -58,8 +54,7 @@ def plot_all(runs: list[sqlite3.Row], out: Path) -> list[Path]:
         raise HarnessError("the results file holds no runs yet")
     plt = _pyplot()
     out.mkdir(parents=True, exist_ok=True)
-    names = method_names(runs)
-    method = {id(r): names[(r["solver"], json.dumps(json.loads(r["params"]), sort_keys=True))] for r in runs}
+    method = method_names(runs)
     methods = sorted(set(method.values()))
     palette = plt.get_cmap("tab10")
     colour = {m: palette(i % 10) for i, m in enumerate(methods)}

@@ -74,9 +74,9 @@ def parse_groups(text: str | None) -> list[tuple[int, int]]:
     return groups
 
 
-def method_names(runs: list[sqlite3.Row]) -> dict[tuple[str, str], str]:
-    """A column name per (solver, params): the solver's name, plus the parameters
-    that differ between its stored configurations when it has several."""
+def method_names(runs: list[sqlite3.Row]) -> dict[int, str]:
+    """Each run's method (keyed by ``id(run)``): the solver's name, plus the
+    parameters that differ between its stored configurations when it has several."""
     configs: dict[str, list[dict[str, Any]]] = {}
     for run in runs:
         params = json.loads(run["params"])
@@ -88,7 +88,7 @@ def method_names(runs: list[sqlite3.Row]) -> dict[tuple[str, str], str]:
         for params in options:
             suffix = ",".join(f"{k}={params.get(k)}" for k in varying)
             names[(solver, json.dumps(params, sort_keys=True))] = f"{solver}[{suffix}]" if suffix else solver
-    return names
+    return {id(r): names[(r["solver"], json.dumps(json.loads(r["params"]), sort_keys=True))] for r in runs}
 
 
 def build(runs: Iterable[sqlite3.Row], by: tuple[str, ...] = ("map", "agents"), groups: str | None = None,
@@ -106,8 +106,7 @@ def build(runs: Iterable[sqlite3.Row], by: tuple[str, ...] = ("map", "agents"), 
     if spread not in (None, "std", "ci"):
         raise HarnessError(f"--spread {spread!r}: expected 'std' or 'ci'")
     ranges = parse_groups(groups)
-    names = method_names(runs)
-    name_of = {id(r): names[(r["solver"], json.dumps(json.loads(r["params"]), sort_keys=True))] for r in runs}
+    name_of = method_names(runs)
     methods = sorted(set(name_of.values()), key=lambda m: (m.split("[")[0] not in PAPER_METHODS, m))
     if solvers:
         unknown = [s for s in solvers if s not in methods]
@@ -145,13 +144,18 @@ def _sort_key(label: str) -> tuple[int, Any]:
     return (0, int(head)) if head.isdigit() else (1, label)
 
 
-def _value(members: list[sqlite3.Row], metric: str, spread: str | None) -> Value:
+def metric_values(members: list[sqlite3.Row], metric: str) -> list[float]:
+    """The values a metric averages: SR as 0/100 and runtime over all runs, the
+    others over solved runs only."""
     if metric == "SR":
-        values = [100.0 if r["status"] == "solved" else 0.0 for r in members]
-    elif metric == "runtime":
-        values = [r["runtime_s"] for r in members]
-    else:
-        values = [r[COLUMN[metric]] for r in members if r["status"] == "solved" and r[COLUMN[metric]] is not None]
+        return [100.0 if r["status"] == "solved" else 0.0 for r in members]
+    if metric == "runtime":
+        return [r["runtime_s"] for r in members]
+    return [r[COLUMN[metric]] for r in members if r["status"] == "solved" and r[COLUMN[metric]] is not None]
+
+
+def _value(members: list[sqlite3.Row], metric: str, spread: str | None) -> Value:
+    values = metric_values(members, metric)
     if not values:
         return Value(None, None, 0)
     deviation = stdev(values) if len(values) > 1 else 0.0

@@ -8,6 +8,7 @@ import json
 from pathlib import Path
 
 import pytest
+from helpers import run_into
 from test_cli import harness, user_error
 
 from harness.formats import read_tracker_plan, read_visualizer, tracker_plan
@@ -19,11 +20,8 @@ from harness.validate import validate
 @pytest.fixture(scope="module")
 def results(movingai, tmp_path_factory) -> Path:  # type: ignore[no-untyped-def]
     out = tmp_path_factory.mktemp("export") / "r.db"
-    for solver in ("icmapf", "cbs"):
-        done = harness("run", "--solver", solver, "--map", "random-32-32-20", "--scen", "1:2", "--agents", "10,20",
-                       "--out", str(out))  # fmt: skip
-        assert done.exit_code == 0, done.output
-    harness("run", "--solver", "pp", "--map", "random-32-32-20", "--instances", "1", "--agents", "5", "--out", str(out))
+    run_into(out, ("icmapf", "cbs"), "--map", "random-32-32-20", "--scen", "1:2", "--agents", "10,20")
+    run_into(out, ("pp",), "--map", "random-32-32-20", "--instances", "1", "--agents", "5")
     return out
 
 

@@ -7,6 +7,7 @@ from pathlib import Path
 
 import pytest
 from PIL import Image
+from helpers import run_into
 from test_cli import harness, user_error
 
 from harness.model import position
@@ -18,10 +19,7 @@ SVG = "{http://www.w3.org/2000/svg}"
 @pytest.fixture(scope="module")
 def results(movingai, tmp_path_factory) -> Path:  # type: ignore[no-untyped-def]
     out = tmp_path_factory.mktemp("figures") / "r.db"
-    for solver in ("icmapf", "pp"):
-        done = harness("run", "--solver", solver, "--map", "random-32-32-20", "--scen", "1:2", "--agents", "10,30",
-                       "--out", str(out))  # fmt: skip
-        assert done.exit_code == 0, done.output
+    run_into(out, ("icmapf", "pp"), "--map", "random-32-32-20", "--scen", "1:2", "--agents", "10,30")
     return out
 
 

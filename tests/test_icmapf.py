@@ -168,14 +168,12 @@ def test_detection_agrees_with_the_core_validator() -> None:
     for _ in range(200):
         cells = [(r, c) for r in range(4) for c in range(5)]
         starts = rng.sample(cells, 3)
-        goals = rng.sample(cells, 3)
         paths = []
-        for s, goal in zip(starts, goals):
+        for s in starts:
             path = [s]
             for _ in range(rng.randint(0, 6)):
                 r, c = path[-1]
                 path.append(rng.choice([n for n in ((r, c), (r + 1, c), (r - 1, c), (r, c + 1), (r, c - 1)) if g.is_free(n)]))
-            goals_ok = path[-1]
             paths.append(path)
         inst = instance(g, [p[0] for p in paths], [p[-1] for p in paths])
         if len(set(inst.goals)) < 3:
@@ -184,7 +182,7 @@ def test_detection_agrees_with_the_core_validator() -> None:
                 for c in detect(paths)}  # fmt: skip
         theirs = {(v.timestep, "edge_conflict" if v.kind == "edge_conflict" else "collision")
                   for v in core_validate(inst, paths, limit=1000)}  # fmt: skip
-        assert {k for k in ours} == theirs
+        assert ours == theirs
 
 
 def test_registered_with_its_planner() -> None:

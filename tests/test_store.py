@@ -2,14 +2,13 @@
 
 from __future__ import annotations
 
-import os
-import signal
 import sqlite3
 import subprocess
 import sys
 from pathlib import Path
 
 import pytest
+from helpers import kill_after_finished
 
 from harness import plugins
 from harness.campaign import run_all
@@ -77,16 +76,7 @@ def test_kill_9_mid_run_loses_only_runs_in_flight(movingai, tmp_path: Path) -> N
     out = tmp_path / "r.db"
     command = [sys.executable, "-m", "harness", "run", "--solver", "pp", "--map", "random-32-32-20",
                "--scen", "1:3", "--agents", "10:100:10", "--out", str(out)]  # fmt: skip
-    process = subprocess.Popen(command, stderr=subprocess.PIPE, stdout=subprocess.DEVNULL, text=True)
-    assert process.stderr is not None
-    finished = 0
-    for line in process.stderr:
-        finished += line.startswith("Finished")
-        if finished == 4:
-            os.kill(process.pid, signal.SIGKILL)
-            break
-    process.wait()
-    assert process.returncode == -signal.SIGKILL
+    kill_after_finished(command, 4)
     with ResultStore(out) as store:
         recorded = len(list(store.runs()))
     assert 4 <= recorded < 30

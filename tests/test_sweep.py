@@ -12,6 +12,7 @@ import time
 from pathlib import Path
 
 import pytest
+from helpers import kill_after_finished
 from test_cli import harness, user_error
 
 from harness.errors import HarnessError
@@ -148,16 +149,7 @@ def _keys(db: Path) -> list[str]:
 
 def test_sigkill_halfway_then_rerun_completes_without_duplicates(movingai, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
     path, out = write(tmp_path, SLOW), tmp_path / "r.db"
-    process = subprocess.Popen(sweep_command(path, out, "--workers", "2"), stderr=subprocess.PIPE, text=True)
-    assert process.stderr is not None
-    finished = 0
-    for line in process.stderr:
-        finished += line.startswith("Finished")
-        if finished == 4:
-            os.kill(process.pid, signal.SIGKILL)
-            break
-    process.wait()
-    assert process.returncode == -signal.SIGKILL
+    kill_after_finished(sweep_command(path, out, "--workers", "2"), 4)
     recorded = len(_keys(out))
     assert 4 <= recorded < 10
     again = subprocess.run(sweep_command(path, out, "--workers", "2"), capture_output=True, text=True, timeout=600)

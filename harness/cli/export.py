@@ -12,8 +12,7 @@ import click
 from ..errors import HarnessError
 from ..formats import TRACKER_FIELDS, tracker_row, write_visualizer
 from ..report import run_json
-from ..store import ResultStore
-from ..stored import StoredRun, select
+from ..stored import StoredRun, open_results, select
 
 
 @click.command("export")
@@ -25,9 +24,7 @@ from ..stored import StoredRun, select
 @click.option("--out", help="File to write; for --all --format visualizer a folder (one file per run). Default: stdout.")
 def command(results: str, run_id: int | None, everything: bool, fmt: str, rle: bool, out: str | None) -> None:
     """Write solutions of RESULTS as mapf-visualizer text, MAPF tracker CSV or JSON."""
-    if not Path(results).is_file():
-        raise HarnessError(f"{results}: no such results file")
-    with ResultStore(results) as store:
+    with open_results(results) as store:
         runs = select(store, run_id, everything)
     solved = [r for r in runs if r.paths is not None]
     if run_id is not None and not solved:

@@ -6,9 +6,8 @@ from pathlib import Path
 
 import click
 
-from ..errors import HarnessError
 from ..plots import plot_all
-from ..store import ResultStore
+from ..stored import open_results
 
 
 @click.command("plot")
@@ -16,9 +15,7 @@ from ..store import ResultStore
 @click.option("--out", required=True, help="Folder for results.png/.svg and strategy-usage.png/.svg.")
 def command(results: str, out: str) -> None:
     """Plot SR, MS, IU and runtime against agent count per map, and strategy usage."""
-    if not Path(results).is_file():
-        raise HarnessError(f"{results}: no such results file")
-    with ResultStore(results) as store:
+    with open_results(results) as store:
         runs = list(store.runs())
     for path in plot_all(runs, Path(out)):
         click.echo(f"Wrote {path}", err=True)

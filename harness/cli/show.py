@@ -8,8 +8,7 @@ import click
 
 from ..animate import alerts, gif, svg
 from ..errors import HarnessError
-from ..store import ResultStore
-from ..stored import select
+from ..stored import open_results, select
 
 
 @click.command("show")
@@ -21,9 +20,7 @@ def command(results: str, run_id: int, out: str) -> None:
     target = Path(out)
     if target.suffix.lower() not in (".gif", ".svg"):
         raise HarnessError(f"--out {out}: the animation is written as .gif or .svg")
-    if not Path(results).is_file():
-        raise HarnessError(f"{results}: no such results file")
-    with ResultStore(results) as store:
+    with open_results(results) as store:
         (run,) = select(store, run_id, False)
     if run.paths is None:
         raise HarnessError(f"--run {run_id}: this run has no solution to show ({run.row['status']})")

@@ -2,14 +2,12 @@
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import click
 from rich.console import Console
 
 from .. import render
 from ..errors import HarnessError
-from ..store import ResultStore
+from ..stored import open_results
 from ..tables import build
 
 
@@ -31,9 +29,7 @@ def _split(text: str | None) -> list[str]:
 def command(results: str, by: str, group: str | None, solvers: str | None, metrics: str, relative_to: str | None,
             spread: str | None, compare: str | None, fmt: str) -> None:  # fmt: skip
     """Print RESULTS as a table: rows by map and agents, a column group per method."""
-    if not Path(results).is_file():
-        raise HarnessError(f"{results}: no such results file")
-    with ResultStore(results) as store:
+    with open_results(results) as store:
         runs = list(store.runs())
     table = build(runs, tuple(_split(by)), group, _split(solvers) or None, tuple(_split(metrics)), relative_to, spread,
                   compare == "paper")  # fmt: skip

@@ -61,6 +61,7 @@ class CBS:
         self.instance, self.ledger, self.deadline, self.stats = instance, ledger, deadline, stats
         self.improved, self.max_nodes, self.heuristic, self.corridors = improved, max_nodes, heuristic, corridors
         self._deltas: dict[tuple[int, int, tuple[Constraint, ...], tuple[Constraint, ...]], int] = {}
+        self._outside: dict[frozenset[Cell], set[int]] = {}  # free cells outside a corridor, for _arrival
         self.counters: dict[str, int] = {"expansions": 0}
         self._mdds: dict[tuple[int, tuple[Constraint, ...], int], list[set[Cell]] | None] = {}
         stats.update(hl_expanded=0, hl_generated=0, ll_calls=0, bypasses=0,
@@ -153,8 +154,11 @@ class CBS:
         grid = self.instance.grid
         allowed = None
         if avoid:
-            blocked = {r * grid.width + c for r, c in avoid}
-            allowed = {i for i in range(grid.width * grid.height) if grid.neighbors[i] and i not in blocked}
+            allowed = self._outside.get(avoid)
+            if allowed is None:  # the same corridor comes back often: its complement is kept
+                blocked = {r * grid.width + c for r, c in avoid}
+                allowed = {i for i in range(grid.width * grid.height) if grid.neighbors[i] and i not in blocked}
+                self._outside[avoid] = allowed
         path = space_time_astar(grid, self.instance.starts[agent], cell, self._table(node.constraints[agent]),
                                 park=False, deadline=self.deadline, allowed=allowed, counters=self.counters)  # fmt: skip
         return None if path is None else len(path) - 1
