@@ -20,8 +20,8 @@ from harness.search import detect
 from harness_cbs import ConflictBasedSearch
 from harness_cbs.search import CBS
 
-CONFIGS = {"wdg": {}, "cg": {"heuristic": "cg"}, "no-heuristic": {"heuristic": "none"}, "no-corridor": {"corridor": False},
-           "basic": {"variant": "basic"}}  # fmt: skip
+CONFIGS = {"groups": {}, "wdg": {"heuristic": "wdg"}, "cg": {"heuristic": "cg"}, "no-heuristic": {"heuristic": "none"},
+           "no-corridor": {"corridor": False}, "no-rectangle": {"rectangle": False}, "basic": {"variant": "basic"}}  # fmt: skip
 configs = pytest.mark.parametrize("config", list(CONFIGS.values()), ids=list(CONFIGS))
 
 
@@ -121,7 +121,7 @@ def test_pair_weights_are_the_exact_extra_cost_of_planning_together() -> None:
         if 2 not in root.classes:
             continue  # no cardinal conflict: no WDG edge
         checked += 1
-        assert search._pair_delta(root, 0, 1) == truth - root.cost
+        assert search._pair_delta(root, 0, 1)[0] == truth - root.cost
     assert checked >= 5
 
 
@@ -155,11 +155,55 @@ def test_corridor_reasoning_splits_once_and_stays_optimal(agents: int) -> None:
     starts, goals = [(0, 0), (0, 10), (2, 1)][:agents], [(2, 10), (2, 0), (0, 9)][:agents]
     inst = instance(g, starts, goals)
     truth = brute_force_soc(g, starts, goals)
-    with_corridors, _, stats = solve(inst)
-    without, _, plain = solve(inst, corridor=False)
+    # With the WDG heuristic alone: ``groups`` solves the whole instance at the root.
+    with_corridors, _, stats = solve(inst, heuristic="wdg")
+    without, _, plain = solve(inst, heuristic="wdg", corridor=False)
     assert sum_of_costs(with_corridors.paths, inst.goals) == sum_of_costs(without.paths, inst.goals) == truth
     assert stats["corridor_splits"] >= 1 and "corridor_splits" not in plain
     assert stats["hl_expanded"] < plain["hl_expanded"]
+
+
+def test_rectangle_reasoning_splits_once_and_stays_optimal() -> None:
+    # Two agents crossing an open grid on time, one left to right and one top to
+    # bottom: every pair of their shortest paths meets somewhere in the square
+    # between them, which plain splits try one cell at a time.
+    g = grid(*["......"] * 6)
+    inst = instance(g, [(2, 0), (0, 2)], [(4, 5), (5, 4)])
+    assert brute_force_soc(g, list(inst.starts), list(inst.goals)) == 15
+    with_rectangles, _, stats = solve(inst, heuristic="wdg")
+    without, _, plain = solve(inst, heuristic="wdg", rectangle=False)
+    assert sum_of_costs(with_rectangles.paths, inst.goals) == sum_of_costs(without.paths, inst.goals) == 15
+    assert stats["rectangle_splits"] == 1 and stats["hl_expanded"] == 1 and plain["hl_expanded"] > 1
+
+
+def crossing_instance(rng: random.Random):  # type: ignore[no-untyped-def]
+    """Two agents set to cross on time (starts on one anti-diagonal, one left of
+    the meeting square and one above it, goals beyond it), on a 7x7 grid with a
+    few obstacles, mirrored at random so every direction is tried."""
+    while True:
+        rows = ["".join("@" if rng.random() < 0.1 else "." for _ in range(7)) for _ in range(7)]
+        k = rng.randint(1, 3)  # how far each start lies before the square's corner
+        corner = (rng.randint(k, 3), rng.randint(k, 3))
+        starts = [(corner[0], corner[1] - k), (corner[0] - k, corner[1])]
+        goals = [(rng.randint(corner[0], 6), rng.randint(corner[1] + 1, 6)), (rng.randint(corner[0] + 1, 6), rng.randint(corner[1], 6))]
+        if rng.random() < 0.5:
+            rows, starts, goals = [r[::-1] for r in rows], [(r, 6 - c) for r, c in starts], [(r, 6 - c) for r, c in goals]
+        if rng.random() < 0.5:
+            rows, starts, goals = rows[::-1], [(6 - r, c) for r, c in starts], [(6 - r, c) for r, c in goals]
+        g = grid(*rows)
+        if len(set(goals)) == 2 and all(g.is_free(cell) for cell in starts + goals):
+            return instance(g, starts, goals)
+
+
+def test_rectangle_reasoning_optimal_on_crossings() -> None:
+    splits = 0
+    for seed in range(40):
+        inst = crossing_instance(random.Random(900 + seed))
+        truth = brute_force_soc(inst.grid, list(inst.starts), list(inst.goals))
+        output, _, stats = solve(inst, heuristic="wdg")
+        assert output.status == "solved" and sum_of_costs(output.paths, inst.goals) == truth
+        splits += stats.get("rectangle_splits", 0)
+    assert splits >= 10  # the reasoning was exercised, not skipped
 
 
 def test_agrees_with_pymapf_cbs() -> None:

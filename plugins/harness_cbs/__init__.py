@@ -17,7 +17,7 @@ from harness.search import DeadlineExceeded
 
 from .search import CBS, NodeLimit
 
-__version__ = "0.4.0"
+__version__ = "0.5.0"
 
 
 class ConflictBasedSearch(Solver):
@@ -27,9 +27,11 @@ class ConflictBasedSearch(Solver):
     parameters = {
         "variant": Parameter("improved", "'improved' (prioritised conflicts, bypass, heuristic) or 'basic'",
                              choices=("improved", "basic")),
-        "heuristic": Parameter("wdg", "high-level heuristic of the improved variant: 'wdg' (weighted pairwise "
-                               "dependencies), 'cg' (cardinal conflict graph) or 'none'", choices=("wdg", "cg", "none")),
+        "heuristic": Parameter("groups", "high-level heuristic of the improved variant: 'groups' (WDG, raised to "
+                               "each small conflict group's joint extra cost), 'wdg' (weighted pairwise dependencies), "
+                               "'cg' (cardinal conflict graph) or 'none'", choices=("groups", "wdg", "cg", "none")),
         "corridor": Parameter(True, "corridor reasoning (improved variant): one split for a head-on meeting in a corridor"),
+        "rectangle": Parameter(True, "rectangle reasoning (improved variant): one split for two agents crossing on time"),
         "max_nodes": Parameter(300_000, "constraint-tree nodes generated before giving up (bounds memory)"),
     }
 
@@ -39,7 +41,7 @@ class ConflictBasedSearch(Solver):
             return SolverOutput("infeasible", message=proof)
         search = CBS(instance, context.ledger, context.deadline, context.stats,
                      self.params["variant"] == "improved", self.params["max_nodes"], self.params["heuristic"],
-                     self.params["corridor"])  # fmt: skip
+                     self.params["corridor"], self.params["rectangle"])  # fmt: skip
         try:
             paths = search.solve()
         except DeadlineExceeded:

@@ -27,22 +27,39 @@ from harness.search.conflicts import Conflict, at, detect, rest_time
 from harness.search.timeline import SoftObstacles, Timeline
 
 from .cover import vertex_cover, weighted_cover
-from .symmetry import corridor_split
+from .symmetry import barrier_cells, corridor_split, rectangle_split
 
 # A constraint: (kind, about, cell, t, to): "v" keep off cell at t; "e" do not
 # move cell -> to between t and t+1; "from" keep off cell from t on; "rest" do
 # not come to rest at the goal (cell) at t or before; "by" come to rest there by t;
-# "range" keep off cell at every timestep 0..t (corridor reasoning).
+# "range" keep off cell at every timestep 0..t (corridor reasoning); "bar" keep
+# off each cell of the segment cell..to at t, t+1, ... (rectangle reasoning).
 Constraint = tuple[str, int, Cell, int, Cell | None]
 CLASSES = ("non-cardinal", "semi-cardinal", "cardinal")
 
 
 PAIR_NODES = 64  # two-agent CBS nodes per WDG edge before its open bound is used
+GROUP_MAX = 8  # the largest conflict-graph component solved jointly for the ``groups`` heuristic
+GROUP_NODES = 64  # constraint-tree nodes a group's CBS may expand before its open bound is used
 UNSOLVABLE = 1 << 20  # a pair with no joint plan: any bound is admissible
 
 
 class NodeLimit(Exception):
     """The constraint tree outgrew its bound."""
+
+
+@dataclass
+class Caches:
+    """What a CBS and the smaller CBSs it runs for groups of its agents share,
+    keyed by agent ids of the whole instance."""
+
+    deltas: dict[tuple, tuple[int, tuple[list[Cell], ...] | None]] = field(default_factory=dict)
+    groups: dict[tuple, tuple[int, tuple[list[Cell], ...] | None]] = field(default_factory=dict)
+    mdds: dict[tuple, list[set[Cell]] | None] = field(default_factory=dict)
+    outside: dict[frozenset[Cell], set[int]] = field(default_factory=dict)  # free cells outside a corridor
+    # Per agent, constraint sets under which it has no path at all: so has any superset.
+    dead_ends: dict[int, list[frozenset[Constraint]]] = field(default_factory=dict)
+    counters: dict[str, int] = field(default_factory=lambda: {"expansions": 0})
 
 
 @dataclass
@@ -56,45 +73,64 @@ class Node:
 
 
 class CBS:
+    """One constraint-tree search. ``ids`` names, in the whole instance, the
+    agents of ``instance`` (a group's CBS searches a sub-instance); constraints,
+    the ledger and the caches always use those ids."""
+
     def __init__(self, instance: Instance, ledger: InformationLedger, deadline: float, stats: dict[str, Any],
-                 improved: bool, max_nodes: int, heuristic: str = "wdg", corridors: bool = True) -> None:  # fmt: skip
+                 improved: bool, max_nodes: int, heuristic: str = "groups", corridors: bool = True,
+                 rectangles: bool = True, ids: tuple[int, ...] | None = None, caches: Caches | None = None) -> None:  # fmt: skip
         self.instance, self.ledger, self.deadline, self.stats = instance, ledger, deadline, stats
         self.improved, self.max_nodes, self.heuristic, self.corridors = improved, max_nodes, heuristic, corridors
-        self._deltas: dict[tuple[int, int, tuple[Constraint, ...], tuple[Constraint, ...]], int] = {}
-        self._outside: dict[frozenset[Cell], set[int]] = {}  # free cells outside a corridor, for _arrival
-        self.counters: dict[str, int] = {"expansions": 0}
-        self._mdds: dict[tuple[int, tuple[Constraint, ...], int], list[set[Cell]] | None] = {}
+        self.rectangles = rectangles
+        self.ids = ids if ids is not None else tuple(range(instance.agents))
+        self.top = caches is None  # a group's search shares its caller's caches
+        self.caches = caches or Caches()
+        self.counters = self.caches.counters
+        self.incumbent: tuple[int, list[list[Cell]]] | None = None  # a known solution (groups heuristic)
         stats.update(hl_expanded=0, hl_generated=0, ll_calls=0, bypasses=0,
                      conflicts=dict.fromkeys(CLASSES[::-1], 0))  # fmt: skip
 
     def solve(self) -> list[list[Cell]] | None:
-        n = self.instance.agents
-        empty: tuple[tuple[Constraint, ...], ...] = tuple(() for _ in range(n))
         grid = self.instance.grid
         paths: list[list[Cell]] = []
-        for agent in range(n):
+        for agent in range(self.instance.agents):
             avoid = Timeline(paths, grid.width, grid.height).avoiding() if paths and self.improved else None
             path = self._plan(agent, (), avoid)
             if path is None:
                 return None
             paths.append(path)
-        root = self._node(empty, paths, detect(paths))
+        found, _ = self.search(tuple(() for _ in paths), paths)
+        return found
+
+    def search(self, constraints: tuple[tuple[Constraint, ...], ...],
+               paths: list[list[Cell]]) -> tuple[list[list[Cell]] | None, int]:  # fmt: skip
+        """The cheapest plans under ``constraints`` from a root whose ``paths`` are
+        each agent's cheapest under them, and their cost. Past ``max_nodes``
+        the top search raises ``NodeLimit``; a group's search returns ``None``
+        and the least f still open, a lower bound on that cost."""
+        root = self._node(constraints, paths, detect(paths))
         counter = itertools.count()
         heap = [(root.cost + root.h, len(root.conflicts), next(counter), root)]
+        grid = self.instance.grid
         while heap:
-            *_, node = heapq.heappop(heap)
+            f, _, _, node = heapq.heappop(heap)
             if time.monotonic() > self.deadline:
                 raise DeadlineExceeded
+            if self.incumbent is not None and self.incumbent[0] <= f:
+                return self._done(self.incumbent[1])
             if not node.conflicts:
-                self.stats["ll_expansions"] = self.counters["expansions"]
-                return node.paths
+                return self._done(node.paths)
+            if self.stats["hl_generated"] > self.max_nodes:
+                if self.top:
+                    raise NodeLimit
+                return None, f
             self.stats["hl_expanded"] += 1
             conflict = self._choose(node)
             children = []
             bypassed = False
             # One index of the node's plans serves both branches: each replans one
             # agent against it and checks only that agent's new plan.
-            grid = self.instance.grid
             timeline = Timeline(node.paths, grid.width, grid.height)
             for agent, constraint, kept in self._split(node, conflict):
                 constraints = list(node.constraints)
@@ -108,7 +144,7 @@ class CBS:
                 paths[agent] = path
                 others = [c for c in node.conflicts if agent not in c.agents]
                 found = sorted(others + timeline.conflicts_of(agent, path), key=lambda c: (c.time, c.agents))
-                child = self._node(tuple(constraints), paths, found)
+                child = self._node(tuple(constraints), paths, found, f)
                 if (self.improved and child.cost == node.cost and len(child.conflicts) < len(node.conflicts)):
                     # Bypass: the same cost with fewer conflicts; keep it instead of branching.
                     node.paths, node.conflicts = child.paths, child.conflicts
@@ -117,28 +153,40 @@ class CBS:
                     break
                 children.append(child)
             if bypassed:
-                node.h = self._heuristic(node) if self.improved else 0
+                node.h = max(self._heuristic(node), f - node.cost) if self.improved else 0
                 heapq.heappush(heap, (node.cost + node.h, len(node.conflicts), next(counter), node))
                 continue
             for child in children:
                 self.stats["hl_generated"] += 1
-                if self.stats["hl_generated"] > self.max_nodes:
-                    raise NodeLimit
                 heapq.heappush(heap, (child.cost + child.h, len(child.conflicts), next(counter), child))
+        if self.incumbent is not None:
+            return self._done(self.incumbent[1])
+        return None, UNSOLVABLE
+
+    def _done(self, paths: list[list[Cell]]) -> tuple[list[list[Cell]], int]:
         self.stats["ll_expansions"] = self.counters["expansions"]
-        return None
+        return paths, sum(rest_time(p) for p in paths)
 
     # --- nodes and branching -----------------------------------------------------------------
 
     def _node(self, constraints: tuple[tuple[Constraint, ...], ...], paths: list[list[Cell]],
-              conflicts: list[Conflict]) -> Node:  # fmt: skip
+              conflicts: list[Conflict], parent_f: int = 0) -> Node:  # fmt: skip
+        """A node; its f is at least its parent's (path-max: its solutions are
+        some of the parent's, so the parent's bound holds for them too)."""
         node = Node(constraints, paths, sum(rest_time(p) for p in paths), conflicts)
         if self.improved and node.conflicts:
-            node.h = self._heuristic(node)
+            node.h = max(self._heuristic(node), parent_f - node.cost)
         return node
 
     def _split(self, node: Node, conflict: Conflict) -> list[tuple[int, Constraint, tuple[int, Constraint] | None]]:
-        """Corridor reasoning where it applies (improved variant), else ``_branches``."""
+        """Corridor or rectangle reasoning where it applies (improved variant), else ``_branches``."""
+        ids = self.ids
+        if self.improved and self.rectangles:
+            barriers = rectangle_split(conflict, node.paths)
+            if barriers is not None:
+                self.stats["rectangle_splits"] = self.stats.get("rectangle_splits", 0) + 1
+                (a, (first_a, last_a, t_a)), (b, (first_b, last_b, t_b)) = barriers
+                return [(a, ("bar", ids[b], first_a, t_a, last_a), None), (b, ("bar", ids[a], first_b, t_b, last_b), None)]
         if self.improved and self.corridors:
             inst = self.instance
             split = corridor_split(inst.grid, conflict, node.paths, inst.starts, inst.goals,
@@ -146,40 +194,43 @@ class CBS:
             if split is not None:
                 self.stats["corridor_splits"] = self.stats.get("corridor_splits", 0) + 1
                 (a, exit_a, last_a), (b, exit_b, last_b) = split
-                return [(a, ("range", b, exit_a, last_a, None), None), (b, ("range", a, exit_b, last_b, None), None)]
-        return self._branches(conflict)
+                return [(a, ("range", ids[b], exit_a, last_a, None), None),
+                        (b, ("range", ids[a], exit_b, last_b, None), None)]  # fmt: skip
+        return self._branches(conflict, self.ids)
 
     def _arrival(self, node: Node, agent: int, cell: Cell, avoid: frozenset[Cell] | None) -> int | None:
         """The earliest time ``agent`` can be at ``cell`` under its constraints, outside ``avoid``."""
         grid = self.instance.grid
         allowed = None
         if avoid:
-            allowed = self._outside.get(avoid)
+            allowed = self.caches.outside.get(avoid)
             if allowed is None:  # the same corridor comes back often: its complement is kept
                 blocked = {r * grid.width + c for r, c in avoid}
                 allowed = {i for i in range(grid.width * grid.height) if grid.neighbors[i] and i not in blocked}
-                self._outside[avoid] = allowed
+                self.caches.outside[avoid] = allowed
         path = space_time_astar(grid, self.instance.starts[agent], cell, self._table(node.constraints[agent]),
                                 park=False, deadline=self.deadline, allowed=allowed, counters=self.counters)  # fmt: skip
         return None if path is None else len(path) - 1
 
     @staticmethod
-    def _branches(conflict: Conflict) -> list[tuple[int, Constraint, tuple[int, Constraint] | None]]:
-        """Per child: the agent to replan, its new constraint, and optionally a
-        constraint for the other agent that its current path already meets."""
+    def _branches(conflict: Conflict, ids: tuple[int, ...]) -> list[tuple[int, Constraint, tuple[int, Constraint] | None]]:
+        """Per child: the agent to replan, its new constraint (naming the other
+        agent by its id in ``ids``), and optionally a constraint for the other
+        agent that its current path already meets."""
         a, b = conflict.agents
+        ia, ib = ids[a], ids[b]
         t = conflict.time
         if conflict.kind == "vertex":
             cell = conflict.cells[0]
-            return [(a, ("v", b, cell, t, None), None), (b, ("v", a, cell, t, None), None)]
+            return [(a, ("v", ib, cell, t, None), None), (b, ("v", ia, cell, t, None), None)]
         if conflict.kind == "edge":
             cell, following = conflict.cells  # b moves cell -> following, a the other way
-            return [(a, ("e", b, following, t, cell), None), (b, ("e", a, cell, t, following), None)]
+            return [(a, ("e", ib, following, t, cell), None), (b, ("e", ia, cell, t, following), None)]
         goal = conflict.cells[0]  # a rests at goal; b is there at t
         # Either a comes to rest later than t (it may still pass its goal before),
         # or a rests by t and b keeps off a's goal from t on: every solution keeps
         # exactly one of the two, so the children share no solution.
-        return [(a, ("rest", b, goal, t, None), None), (b, ("from", a, goal, t, None), (a, ("by", b, goal, t, None)))]
+        return [(a, ("rest", ib, goal, t, None), None), (b, ("from", ia, goal, t, None), (a, ("by", ib, goal, t, None)))]
 
     def _table(self, constraints: tuple[Constraint, ...]) -> ReservationTable:
         table = ReservationTable(self.instance.grid)
@@ -194,35 +245,51 @@ class CBS:
                 table.require_rest_by(t)
             elif kind == "range":
                 table.block_window(cell, 0, t)
+            elif kind == "bar":
+                for here, when in barrier_cells((cell, to, t)):  # type: ignore[arg-type]
+                    table.block_vertex(here, when)
             else:
                 table.block_from(cell, t)
         return table
 
     def _plan(self, agent: int, constraints: tuple[Constraint, ...], avoid: SoftObstacles | None) -> list[Cell] | None:
         """The agent's cheapest path under its constraints; among those, the one
-        meeting the others' current paths (``avoid``) least."""
+        meeting the others' current paths (``avoid``) least. A search that
+        failed before under some of these constraints is not run again: failed
+        searches cover the whole space-time graph up to the constraints' horizon."""
+        dead_ends = self.caches.dead_ends.setdefault(self.ids[agent], [])
+        if dead_ends:
+            given = frozenset(constraints)
+            if any(known <= given for known in dead_ends):
+                return None
         if constraints:
             items = []
             for kind, about, cell, t, to in constraints:
+                if kind == "bar":
+                    items.extend((about, r, c, when) for (r, c), when in barrier_cells((cell, to, t)))  # type: ignore[arg-type]
+                    continue
                 items.append((about, cell[0], cell[1], t))
                 if to is not None:
                     items.append((about, to[0], to[1], t + 1))
-            self.ledger.disclose(agent, "constraint", items)
+            self.ledger.disclose(self.ids[agent], "constraint", items)
         self.stats["ll_calls"] += 1
-        return space_time_astar(self.instance.grid, self.instance.starts[agent], self.instance.goals[agent],
+        path = space_time_astar(self.instance.grid, self.instance.starts[agent], self.instance.goals[agent],
                                 self._table(constraints), deadline=self.deadline, counters=self.counters,
                                 avoid=avoid)  # fmt: skip
+        if path is None:
+            dead_ends.append(frozenset(constraints))
+        return path
 
     # --- MDDs: conflict classes and the CG heuristic -------------------------------------------
 
     def _mdd(self, node: Node, agent: int) -> list[set[Cell]] | None:
         cost = rest_time(node.paths[agent])
-        key = (agent, node.constraints[agent], cost)
-        if key not in self._mdds:
+        key = (self.ids[agent], node.constraints[agent], cost)
+        mdds = self.caches.mdds
+        if key not in mdds:
             inst = self.instance
-            self._mdds[key] = mdd(inst.grid, inst.starts[agent], inst.goals[agent], cost,
-                                  self._table(node.constraints[agent]))  # fmt: skip
-        return self._mdds[key]
+            mdds[key] = mdd(inst.grid, inst.starts[agent], inst.goals[agent], cost, self._table(node.constraints[agent]))
+        return mdds[key]
 
     def _cardinal_for(self, node: Node, agent: int, conflict: Conflict) -> bool:
         """Whether every cheapest path of ``agent`` is caught by the conflict."""
@@ -253,33 +320,63 @@ class CBS:
     def _heuristic(self, node: Node) -> int:
         """A vertex cover of the conflict graph: CG covers the pairs joined by
         cardinal conflicts with unit weights; WDG covers every conflicting pair
-        weighted by its exact extra cost (at least 1 where the conflict is cardinal)."""
+        weighted by its exact extra cost (at least 1 where the conflict is
+        cardinal); ``groups`` takes, for each component of the conflict graph
+        small enough, the larger of that cover and the component's own extra
+        cost when planned jointly (components share no agent, so the sum is
+        still a lower bound)."""
         node.classes = [CLASSES.index(self._classify(node, c)) for c in node.conflicts]
         edges = sorted({tuple(sorted(c.agents)) for c, rank in zip(node.conflicts, node.classes) if rank == 2})
         if self.heuristic == "cg":
             return vertex_cover(edges)  # type: ignore[arg-type]
+        if self.heuristic == "none":
+            return 0
+        pairs = sorted({tuple(sorted(c.agents)) for c in node.conflicts})
+        weights = {(a, b): self._pair_delta(node, a, b, 1 if (a, b) in edges else 0)[0] for a, b in pairs}
+        if max(weights.values(), default=0) >= UNSOLVABLE:
+            return UNSOLVABLE  # a pair with no joint plan: nothing below this node solves
         if self.heuristic == "wdg":
-            pairs = sorted({tuple(sorted(c.agents)) for c in node.conflicts})
-            weights = {(a, b): self._pair_delta(node, a, b, 1 if (a, b) in edges else 0) for a, b in pairs}
-            if max(weights.values(), default=0) >= UNSOLVABLE:
-                return UNSOLVABLE  # a pair with no joint plan: nothing below this node solves
             return weighted_cover({pair: w for pair, w in weights.items() if w > 0})
-        return 0
+        total, joint = 0, list(node.paths)
+        for group in components([pair for pair, w in weights.items() if w > 0]):
+            cover = weighted_cover({pair: w for pair, w in weights.items() if w > 0 and pair[0] in group})
+            if len(group) == 2:
+                extra, plans = self._pair_delta(node, group[0], group[1], 0)
+            elif len(group) <= GROUP_MAX:
+                extra, plans = self._group_delta(node, group)
+            else:
+                extra, plans = 0, None
+            if extra >= UNSOLVABLE:
+                return UNSOLVABLE
+            total += max(cover, extra)
+            if plans is None or joint is None:
+                joint = None
+            else:
+                for agent, plan in zip(group, plans):
+                    joint[agent] = plan
+        if joint is not None and not detect(joint):
+            # Every component's joint plan fits with the rest: a solution; the
+            # search returns it once no open node could beat it.
+            cost = sum(rest_time(p) for p in joint)
+            if self.incumbent is None or cost < self.incumbent[0]:
+                self.incumbent = (cost, joint)
+        return total
 
-    def _pair_delta(self, node: Node, a: int, b: int, at_least: int = 1) -> int:
+    def _pair_delta(self, node: Node, a: int, b: int, at_least: int = 1) -> tuple[int, tuple[list[Cell], ...] | None]:
         """How much more the pair costs when planned jointly under the node's
-        constraints than alone: a two-agent CBS, cached per pair and constraint
-        sets. Its best open bound is kept if it runs out of nodes (still a lower
-        bound); at least ``at_least`` (1 when the pair has a cardinal conflict)."""
-        key = (a, b, node.constraints[a], node.constraints[b])
-        known = self._deltas.get(key)
+        constraints than alone, and the joint plans if found: a two-agent CBS,
+        cached per pair and constraint sets. Its best open bound is kept if it
+        runs out of nodes (still a lower bound); at least ``at_least`` (1 when
+        the pair has a cardinal conflict)."""
+        key = (self.ids[a], self.ids[b], node.constraints[a], node.constraints[b])
+        known = self.caches.deltas.get(key)
         if known is not None:
-            return max(at_least, known)
+            return max(at_least, known[0]), known[1]
         pair = (a, b)
         alone = rest_time(node.paths[a]) + rest_time(node.paths[b])
         counter = itertools.count()
         heap = [(alone, next(counter), (node.constraints[a], node.constraints[b]), (node.paths[a], node.paths[b]))]
-        bound = alone + 1
+        bound, plans = alone + 1, None
         for _ in range(PAIR_NODES):
             if not heap:
                 bound = alone + UNSOLVABLE  # no joint plan: the node has no solution at all
@@ -287,21 +384,58 @@ class CBS:
             cost, _, constraints, paths = heapq.heappop(heap)
             conflicts = detect(list(paths))
             if not conflicts:
-                bound = cost
+                bound, plans = cost, paths
                 break
-            for local, (kind, about, cell, t, to), kept in self._branches(conflicts[0]):
+            for local, constraint, kept in self._branches(conflicts[0], (self.ids[a], self.ids[b])):
                 agent = pair[local]
-                mine = constraints[local] + ((kind, pair[about], cell, t, to),)
+                mine = constraints[local] + (constraint,)
                 path = self._plan(agent, mine, None)
                 if path is not None:
-                    theirs = constraints[1 - local]
-                    if kept is not None:
-                        k_kind, k_about, k_cell, k_t, k_to = kept[1]
-                        theirs = theirs + ((k_kind, pair[k_about], k_cell, k_t, k_to),)
+                    theirs = constraints[1 - local] if kept is None else constraints[1 - local] + (kept[1],)
                     both = (mine, theirs) if local == 0 else (theirs, mine)
-                    plans = (path, paths[1]) if local == 0 else (paths[0], path)
-                    heapq.heappush(heap, (rest_time(plans[0]) + rest_time(plans[1]), next(counter), both, plans))
+                    found = (path, paths[1]) if local == 0 else (paths[0], path)
+                    heapq.heappush(heap, (rest_time(found[0]) + rest_time(found[1]), next(counter), both, found))
         else:
             bound = heap[0][0] if heap else alone + UNSOLVABLE
-        self._deltas[key] = bound - alone
-        return max(at_least, bound - alone)
+        self.caches.deltas[key] = (bound - alone, plans)
+        return max(at_least, bound - alone), plans
+
+    def _group_delta(self, node: Node, group: tuple[int, ...]) -> tuple[int, tuple[list[Cell], ...] | None]:
+        """Like ``_pair_delta`` for a larger group: a CBS over just those agents
+        (WDG heuristic, at most ``GROUP_NODES`` nodes), cached per group and
+        constraint sets; its least open f if it runs out of nodes."""
+        key = tuple((self.ids[a], node.constraints[a]) for a in group)
+        known = self.caches.groups.get(key)
+        if known is not None:
+            return known
+        inst = self.instance
+        sub = Instance(inst.grid, tuple(inst.starts[a] for a in group), tuple(inst.goals[a] for a in group))
+        stats: dict[str, Any] = {}
+        search = CBS(sub, self.ledger, self.deadline, stats, True, GROUP_NODES, "wdg", self.corridors,
+                     self.rectangles, tuple(self.ids[a] for a in group), self.caches)  # fmt: skip
+        plans, cost = search.search(tuple(node.constraints[a] for a in group), [node.paths[a] for a in group])
+        self.stats["group_searches"] = self.stats.get("group_searches", 0) + 1
+        self.stats["group_nodes"] = self.stats.get("group_nodes", 0) + stats["hl_expanded"]
+        self.stats["ll_calls"] += stats["ll_calls"]
+        alone = sum(rest_time(node.paths[a]) for a in group)
+        found = (UNSOLVABLE if cost >= UNSOLVABLE else cost - alone, None if plans is None else tuple(plans))
+        self.caches.groups[key] = found
+        return found
+
+
+def components(pairs: list[tuple[int, int]]) -> list[tuple[int, ...]]:
+    """The connected components of the graph with these edges, each sorted."""
+    parent: dict[int, int] = {}
+
+    def root(u: int) -> int:
+        while parent.setdefault(u, u) != u:
+            parent[u] = parent[parent[u]]
+            u = parent[u]
+        return u
+
+    for a, b in pairs:
+        parent[root(a)] = root(b)
+    groups: dict[int, list[int]] = {}
+    for u in parent:
+        groups.setdefault(root(u), []).append(u)
+    return [tuple(sorted(g)) for g in groups.values()]

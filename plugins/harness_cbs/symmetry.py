@@ -68,3 +68,104 @@ def _exit(path: list[Cell], after: int, found: Corridor) -> Cell | None:
 
 def _first_visit(path: list[Cell], cell: Cell) -> int:
     return next((t for t, here in enumerate(path) if here == cell), 1 << 30)
+
+
+# --- rectangles -----------------------------------------------------------------------------
+#
+# Rectangle reasoning (after Li et al. 2019), in the form this module can prove
+# sound: both agents are on time at the conflict, i.e. have walked from their
+# starts (time 0) straight towards it without a wait or a step back, so an agent
+# at a cell at its Manhattan distance from its start got there that way too.
+# Reflect the grid so both move towards +x and +y, and let the "left" agent L
+# start at the rectangle's top row left of it and the "top" agent T at its left
+# column above it (Rs = the starts' componentwise max, Rg = the monotone ends'
+# componentwise min). If L is on time at a cell of the rectangle's right side
+# and T on time at a cell of its bottom side, their monotone walks cross the
+# rectangle left to right and top to bottom, so they share a cell, which both
+# reach at the same time (their starts lie on one anti-diagonal, as the
+# conflict shows): a vertex conflict. So every solution keeps L off its barrier
+# (the right side at L's on-time times) or T off its own: one split for the
+# whole family of crossings CBS would otherwise try one by one.
+
+Barrier = tuple[Cell, Cell, int]  # first cell, last cell (one straight segment), time at the first
+
+
+def rectangle_split(conflict: Conflict, paths: list[list[Cell]]) -> list[tuple[int, Barrier]] | None:
+    """``[(agent, barrier), (other, barrier)]``: each child keeps its agent off
+    every barrier cell at the barrier's time for it. ``None`` when the conflict
+    is not a rectangle conflict of the kind above, or a child would keep the
+    current path."""
+    if conflict.kind != "vertex":
+        return None
+    t = conflict.time
+    a, b = conflict.agents
+    signs = [_on_time(paths[a], t), _on_time(paths[b], t)]
+    if None in signs:
+        return None
+    (ra, ca), (rb, cb) = signs  # type: ignore[misc]
+    dr = ra or rb
+    dc = ca or cb
+    if not dr or not dc or (ra and rb and ra != rb) or (ca and cb and ca != cb):
+        return None
+
+    def flip(cell: Cell) -> tuple[int, int]:  # reflected: both walk towards +x (columns) and +y (rows)
+        return cell[1] * dc, cell[0] * dr
+
+    def back(x: int, y: int) -> Cell:
+        return y * dr, x * dc
+
+    ends = [flip(_monotone_end(paths[agent], t, dr, dc)) for agent in (a, b)]
+    starts = [flip(paths[agent][0]) for agent in (a, b)]
+    rs = (max(starts[0][0], starts[1][0]), max(starts[0][1], starts[1][1]))
+    rg = (min(ends[0][0], ends[1][0]), min(ends[0][1], ends[1][1]))
+    if rs[0] > rg[0] or rs[1] > rg[1]:
+        return None
+    if starts[0][0] <= starts[1][0] and starts[0][1] >= starts[1][1]:
+        left, top = 0, 1
+    elif starts[1][0] <= starts[0][0] and starts[1][1] >= starts[0][1]:
+        left, top = 1, 0
+    else:
+        return None  # one walks behind the other: not a crossing
+    sl, st = starts[left], starts[top]
+    barriers = {
+        left: (back(rg[0], rs[1]), back(rg[0], rg[1]), (rg[0] - sl[0]) + (rs[1] - sl[1])),
+        top: (back(rs[0], rg[1]), back(rg[0], rg[1]), (rs[0] - st[0]) + (rg[1] - st[1])),
+    }
+    agents = (a, b)
+    split = []
+    for i in (0, 1):
+        barrier = barriers[i]
+        if not any(at(paths[agents[i]], when) == cell for cell, when in barrier_cells(barrier)):
+            return None
+        split.append((agents[i], barrier))
+    return split
+
+
+def barrier_cells(barrier: Barrier) -> list[tuple[Cell, int]]:
+    """Each cell of the segment with its time: one step later per cell."""
+    (r0, c0), (r1, c1), t = barrier
+    steps = abs(r1 - r0) + abs(c1 - c0)
+    dr, dc = (r1 > r0) - (r1 < r0), (c1 > c0) - (c1 < c0)
+    return [((r0 + k * dr, c0 + k * dc), t + k) for k in range(steps + 1)]
+
+
+def _on_time(path: list[Cell], t: int) -> tuple[int, int] | None:
+    """The row and column directions of a walk from the start that reaches its
+    cell at ``t`` in ``t`` moves (no wait, no step back); ``None`` if it does not."""
+    if t >= len(path):
+        return None
+    (r0, c0), (r, c) = path[0], path[t]
+    if abs(r - r0) + abs(c - c0) != t:
+        return None
+    return (r > r0) - (r < r0), (c > c0) - (c < c0)
+
+
+def _monotone_end(path: list[Cell], t: int, dr: int, dc: int) -> Cell:
+    """The last cell of the walk on from ``t`` that keeps moving along ``dr``/``dc``."""
+    k = t
+    while k + 1 < len(path):
+        (r, c), (r1, c1) = path[k], path[k + 1]
+        if (r1 - r, c1 - c) not in ((dr, 0), (0, dc)):
+            break
+        k += 1
+    return path[k]
