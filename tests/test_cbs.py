@@ -232,12 +232,16 @@ def test_first_ten_agents_of_random_32_scenario_1(movingai) -> None:  # type: ig
 
 def test_statistics_ledger_and_central_flag(movingai) -> None:  # type: ignore[no-untyped-def]
     inst = movingai.scenario("random-32-32-20", "random", 1, 15)
-    output, ledger, stats = solve(inst)
+    output, ledger, stats = solve(inst, heuristic="wdg")  # the groups heuristic solves this one at the root
     assert output.status == "solved"
     assert stats["hl_expanded"] >= 1 and stats["hl_generated"] >= stats["hl_expanded"]
     assert stats["ll_expansions"] > 0 and sum(stats["conflicts"].values()) == stats["hl_expanded"]
     assert {d.kind for d in ledger} == {"constraint"} and ledger.information_units > 0
     assert ConflictBasedSearch.central is True
+    grouped, grouped_ledger, grouped_stats = solve(inst)
+    assert sum_of_costs(grouped.paths, inst.goals) == sum_of_costs(output.paths, inst.goals)
+    assert grouped_stats["group_searches"] >= 1 and grouped_stats["hl_expanded"] < stats["hl_expanded"]
+    assert grouped_ledger.information_units > 0  # the groups' own searches are metered too
 
 
 def test_node_limit_is_reported_as_timeout(movingai) -> None:  # type: ignore[no-untyped-def]

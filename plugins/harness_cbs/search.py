@@ -7,9 +7,12 @@ comes to rest later, or the other keeps off that goal from then on; the two bran
 cover every solution, so the search stays optimal. The improved variant adds
 a conflict-avoidance table in the low level (among cheapest paths, the one
 meeting the other agents' paths least), conflict prioritisation through MDDs
-(cardinal, then semi-cardinal), bypassing, and the WDG or CG heuristic
+(cardinal, then semi-cardinal), bypassing, path-max, the WDG or CG heuristic
 (vertex covers of the cardinal conflict graph, weighted by each pair's extra
-cost or not; ``cover.py``), and corridor reasoning (``symmetry.py``).
+cost or not; ``cover.py``) or WDG raised to small conflict groups' joint extra
+costs (``groups``: a CBS over each group, which also yields a solution when the
+groups' plans fit together), and corridor and rectangle reasoning
+(``symmetry.py``).
 """
 
 from __future__ import annotations
@@ -39,8 +42,8 @@ CLASSES = ("non-cardinal", "semi-cardinal", "cardinal")
 
 
 PAIR_NODES = 64  # two-agent CBS nodes per WDG edge before its open bound is used
-GROUP_MAX = 8  # the largest conflict-graph component solved jointly for the ``groups`` heuristic
-GROUP_NODES = 64  # constraint-tree nodes a group's CBS may expand before its open bound is used
+GROUP_MAX = 16  # the largest conflict-graph component solved jointly for the ``groups`` heuristic
+GROUP_NODES = 128  # constraint-tree nodes a group's CBS may expand before its open bound is used
 UNSOLVABLE = 1 << 20  # a pair with no joint plan: any bound is admissible
 
 
@@ -337,9 +340,36 @@ class CBS:
             return UNSOLVABLE  # a pair with no joint plan: nothing below this node solves
         if self.heuristic == "wdg":
             return weighted_cover({pair: w for pair, w in weights.items() if w > 0})
+        # Independence detection (Standley 2010) on top: where the groups' joint
+        # plans meet each other, merge those groups and solve again, until they
+        # fit (a solution) or a group grows too large. Every partition gives a
+        # lower bound; the best one found is kept.
+        groups, best = components(pairs), 0
+        while True:
+            total, joint = self._groups_bound(node, groups, weights)
+            best = max(best, total)
+            if total >= UNSOLVABLE or joint is None or not self.top:
+                return best
+            clashes = self._clashes(node, joint)
+            if not clashes:
+                cost = sum(rest_time(p) for p in joint)
+                if self.incumbent is None or cost < self.incumbent[0]:
+                    self.incumbent = (cost, joint)  # returned once no open node has a lower f
+                return best
+            links = [(g[i], g[i + 1]) for g in groups for i in range(len(g) - 1)]
+            groups = components(links + clashes)
+            if max(map(len, groups)) > GROUP_MAX:
+                return best
+
+    def _groups_bound(self, node: Node, groups: list[tuple[int, ...]],
+                      weights: dict[tuple[int, int], int]) -> tuple[int, list[list[Cell]] | None]:  # fmt: skip
+        """Sum over ``groups`` of the larger of the WDG cover inside the group and
+        its joint extra cost, with every agent's plan (its group's joint plan)
+        if every group was solved, else ``None``."""
         total, joint = 0, list(node.paths)
-        for group in components([pair for pair, w in weights.items() if w > 0]):
-            cover = weighted_cover({pair: w for pair, w in weights.items() if w > 0 and pair[0] in group})
+        for group in groups:
+            inside = set(group)
+            cover = weighted_cover({(a, b): w for (a, b), w in weights.items() if w > 0 and a in inside and b in inside})
             if len(group) == 2:
                 extra, plans = self._pair_delta(node, group[0], group[1], 0)
             elif len(group) <= GROUP_MAX:
@@ -347,20 +377,24 @@ class CBS:
             else:
                 extra, plans = 0, None
             if extra >= UNSOLVABLE:
-                return UNSOLVABLE
+                return UNSOLVABLE, None
             total += max(cover, extra)
             if plans is None or joint is None:
                 joint = None
             else:
                 for agent, plan in zip(group, plans):
                     joint[agent] = plan
-        if joint is not None and not detect(joint):
-            # Every component's joint plan fits with the rest: a solution; the
-            # search returns it once no open node could beat it.
-            cost = sum(rest_time(p) for p in joint)
-            if self.incumbent is None or cost < self.incumbent[0]:
-                self.incumbent = (cost, joint)
-        return total
+        return total, joint
+
+    def _clashes(self, node: Node, joint: list[list[Cell]]) -> list[tuple[int, int]]:
+        """The pairs of agents whose plans in ``joint`` conflict; only the plans
+        that differ from the node's are checked against the rest."""
+        replaced = {a for a, plan in enumerate(joint) if plan is not node.paths[a]}
+        found = {c.agents for c in node.conflicts if c.agents[0] not in replaced and c.agents[1] not in replaced}
+        timeline = Timeline(joint, self.instance.grid.width, self.instance.grid.height)
+        for a in replaced:
+            found.update(tuple(sorted(c.agents)) for c in timeline.conflicts_of(a, joint[a]))
+        return sorted(found)  # type: ignore[arg-type]
 
     def _pair_delta(self, node: Node, a: int, b: int, at_least: int = 1) -> tuple[int, tuple[list[Cell], ...] | None]:
         """How much more the pair costs when planned jointly under the node's
