@@ -18,9 +18,10 @@ from harness.model import GridMap, sum_of_costs
 from harness.validate import validate
 from harness.search import detect
 from harness_cbs import ConflictBasedSearch
+from harness_cbs.joint import components
 from harness_cbs.search import CBS
 
-CONFIGS = {"groups": {}, "wdg": {"heuristic": "wdg"}, "cg": {"heuristic": "cg"}, "no-heuristic": {"heuristic": "none"},
+CONFIGS = {"wdg": {}, "groups": {"heuristic": "groups"}, "cg": {"heuristic": "cg"}, "no-heuristic": {"heuristic": "none"},
            "no-corridor": {"corridor": False}, "no-rectangle": {"rectangle": False}, "basic": {"variant": "basic"}}  # fmt: skip
 configs = pytest.mark.parametrize("config", list(CONFIGS.values()), ids=list(CONFIGS))
 
@@ -125,6 +126,32 @@ def test_pair_weights_are_the_exact_extra_cost_of_planning_together() -> None:
     assert checked >= 5
 
 
+def test_group_bound_is_the_exact_extra_cost_of_a_small_group() -> None:
+    """The groups heuristic at the root of three-agent instances whose agents
+    all conflict in one chain: a lower bound, and where the group's joint
+    search finishes, exactly the
+    brute-force optimum's extra cost, and when its plans are a solution it is
+    the incumbent, at that cost."""
+    checked = exact = 0
+    for seed in range(80):
+        inst = random_instance(random.Random(700 + seed), 4, 4, 3, 0.2)
+        truth = brute_force_soc(inst.grid, list(inst.starts), list(inst.goals))
+        search = CBS(inst, InformationLedger(3), time.monotonic() + 30, {}, True, 10_000, "groups")
+        paths = [search._plan(a, (), None) for a in range(3)]
+        if truth is None or None in paths:
+            continue
+        root = search._node(((), (), ()), paths, detect(paths))
+        if len({a for c in root.conflicts for a in c.agents}) < 3 or len(components([c.agents for c in root.conflicts])) != 1:
+            continue  # not one group of three
+        checked += 1
+        assert root.cost + root.h <= truth  # admissible even when the group's search runs out of nodes
+        if search.incumbent is not None:  # the group was solved: its bound is exact and its plans a solution
+            exact += 1
+            assert root.cost + root.h == search.incumbent[0] == truth
+            assert validate(inst, search.incumbent[1]) == []
+    assert checked >= 5 and exact >= 3
+
+
 @configs
 def test_target_conflict_stays_optimal(config: dict) -> None:  # type: ignore[type-arg]
     # Agent 0's goal (1,2) is on agent 1's only way; parking there at t=1 would trap
@@ -155,9 +182,8 @@ def test_corridor_reasoning_splits_once_and_stays_optimal(agents: int) -> None:
     starts, goals = [(0, 0), (0, 10), (2, 1)][:agents], [(2, 10), (2, 0), (0, 9)][:agents]
     inst = instance(g, starts, goals)
     truth = brute_force_soc(g, starts, goals)
-    # With the WDG heuristic alone: ``groups`` solves the whole instance at the root.
-    with_corridors, _, stats = solve(inst, heuristic="wdg")
-    without, _, plain = solve(inst, heuristic="wdg", corridor=False)
+    with_corridors, _, stats = solve(inst)
+    without, _, plain = solve(inst, corridor=False)
     assert sum_of_costs(with_corridors.paths, inst.goals) == sum_of_costs(without.paths, inst.goals) == truth
     assert stats["corridor_splits"] >= 1 and "corridor_splits" not in plain
     assert stats["hl_expanded"] < plain["hl_expanded"]
@@ -170,8 +196,8 @@ def test_rectangle_reasoning_splits_once_and_stays_optimal() -> None:
     g = grid(*["......"] * 6)
     inst = instance(g, [(2, 0), (0, 2)], [(4, 5), (5, 4)])
     assert brute_force_soc(g, list(inst.starts), list(inst.goals)) == 15
-    with_rectangles, _, stats = solve(inst, heuristic="wdg")
-    without, _, plain = solve(inst, heuristic="wdg", rectangle=False)
+    with_rectangles, _, stats = solve(inst)
+    without, _, plain = solve(inst, rectangle=False)
     assert sum_of_costs(with_rectangles.paths, inst.goals) == sum_of_costs(without.paths, inst.goals) == 15
     assert stats["rectangle_splits"] == 1 and stats["hl_expanded"] == 1 and plain["hl_expanded"] > 1
 
@@ -200,7 +226,7 @@ def test_rectangle_reasoning_optimal_on_crossings() -> None:
     for seed in range(40):
         inst = crossing_instance(random.Random(900 + seed))
         truth = brute_force_soc(inst.grid, list(inst.starts), list(inst.goals))
-        output, _, stats = solve(inst, heuristic="wdg")
+        output, _, stats = solve(inst)
         assert output.status == "solved" and sum_of_costs(output.paths, inst.goals) == truth
         splits += stats.get("rectangle_splits", 0)
     assert splits >= 10  # the reasoning was exercised, not skipped
@@ -232,13 +258,13 @@ def test_first_ten_agents_of_random_32_scenario_1(movingai) -> None:  # type: ig
 
 def test_statistics_ledger_and_central_flag(movingai) -> None:  # type: ignore[no-untyped-def]
     inst = movingai.scenario("random-32-32-20", "random", 1, 15)
-    output, ledger, stats = solve(inst, heuristic="wdg")  # the groups heuristic solves this one at the root
+    output, ledger, stats = solve(inst)
     assert output.status == "solved"
     assert stats["hl_expanded"] >= 1 and stats["hl_generated"] >= stats["hl_expanded"]
     assert stats["ll_expansions"] > 0 and sum(stats["conflicts"].values()) == stats["hl_expanded"]
     assert {d.kind for d in ledger} == {"constraint"} and ledger.information_units > 0
     assert ConflictBasedSearch.central is True
-    grouped, grouped_ledger, grouped_stats = solve(inst)
+    grouped, grouped_ledger, grouped_stats = solve(inst, heuristic="groups")  # solves this one at the root
     assert sum_of_costs(grouped.paths, inst.goals) == sum_of_costs(output.paths, inst.goals)
     assert grouped_stats["group_searches"] >= 1 and grouped_stats["hl_expanded"] < stats["hl_expanded"]
     assert grouped_ledger.information_units > 0  # the groups' own searches are metered too

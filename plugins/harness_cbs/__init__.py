@@ -27,9 +27,10 @@ class ConflictBasedSearch(Solver):
     parameters = {
         "variant": Parameter("improved", "'improved' (prioritised conflicts, bypass, heuristic) or 'basic'",
                              choices=("improved", "basic")),
-        "heuristic": Parameter("groups", "high-level heuristic of the improved variant: 'groups' (WDG, raised to "
-                               "each small conflict group's joint extra cost), 'wdg' (weighted pairwise dependencies), "
-                               "'cg' (cardinal conflict graph) or 'none'", choices=("groups", "wdg", "cg", "none")),
+        "heuristic": Parameter("wdg", "high-level heuristic of the improved variant: 'wdg' (weighted pairwise "
+                               "dependencies), 'groups' (WDG raised to each small conflict group's joint extra cost: "
+                               "fewer nodes, more time per node), 'cg' (cardinal conflict graph) or 'none'",
+                               choices=("wdg", "groups", "cg", "none")),
         "corridor": Parameter(True, "corridor reasoning (improved variant): one split for a head-on meeting in a corridor"),
         "rectangle": Parameter(True, "rectangle reasoning (improved variant): one split for two agents crossing on time"),
         "max_nodes": Parameter(300_000, "constraint-tree nodes generated before giving up (bounds memory)"),

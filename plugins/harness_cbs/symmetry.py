@@ -1,4 +1,7 @@
-"""Corridor reasoning (Li et al. 2020): one split for a head-on meeting in a
+"""Symmetry reasoning: one split for a whole family of conflicts CBS would
+otherwise resolve one by one. Corridors here; rectangles below.
+
+Corridor reasoning (Li et al. 2020): one split for a head-on meeting in a
 corridor, instead of one split per timestep the two agents could trade.
 
 Two agents crossing a corridor (length ``k``) in opposite directions cannot
