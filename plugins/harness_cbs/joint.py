@@ -27,18 +27,20 @@ GROUP_MAX = 16  # the largest conflict-graph component solved jointly for the ``
 GROUP_NODES = 128  # constraint-tree nodes a group's CBS may expand before its open bound is used
 UNSOLVABLE = 1 << 20  # a pair with no joint plan: any bound is admissible
 
-Plans = tuple[list[Cell], ...]
-
-
 class JointCosts:
     # Set by ``CBS``: the (sub-)instance searched, its agents' ids in the whole
-    # instance, the shared caches, and the known solution.
+    # instance, the shared caches, the known solution, and the settings a
+    # group's own search inherits.
     instance: Instance
     ids: tuple[int, ...]
     caches: Any
     incumbent: tuple[int, list[list[Cell]]] | None
     top: bool
     stats: dict[str, Any]
+    ledger: Any
+    deadline: float
+    corridors: bool
+    rectangles: bool
 
     def _groups(self, node: Node, pairs: list[tuple[int, int]], weights: dict[tuple[int, int], int]) -> int:
         """The ``groups`` heuristic: per group of conflicting agents, the larger
@@ -61,7 +63,6 @@ class JointCosts:
             groups = components(links + clashes)
             if max(map(len, groups)) > GROUP_MAX:
                 return best
-
 
     def _groups_bound(self, node: Node, groups: list[tuple[int, ...]],
                       weights: dict[tuple[int, int], int]) -> tuple[int, list[list[Cell]] | None]:  # fmt: skip
@@ -147,8 +148,8 @@ class JointCosts:
         inst = self.instance
         sub = Instance(inst.grid, tuple(inst.starts[a] for a in group), tuple(inst.goals[a] for a in group))
         stats: dict[str, Any] = {}
-        search = type(self)(sub, self.ledger, self.deadline, stats, True, GROUP_NODES, "wdg", self.corridors,
-                     self.rectangles, tuple(self.ids[a] for a in group), self.caches)  # fmt: skip
+        search = type(self)(sub, self.ledger, self.deadline, stats, True, GROUP_NODES, "wdg",  # type: ignore[call-arg]
+                            self.corridors, self.rectangles, tuple(self.ids[a] for a in group), self.caches)  # fmt: skip
         plans, cost = search.search(tuple(node.constraints[a] for a in group), [node.paths[a] for a in group])
         self.stats["group_searches"] = self.stats.get("group_searches", 0) + 1
         self.stats["group_nodes"] = self.stats.get("group_nodes", 0) + stats["hl_expanded"]
