@@ -128,10 +128,9 @@ def test_pair_weights_are_the_exact_extra_cost_of_planning_together() -> None:
 
 def test_group_bound_is_the_exact_extra_cost_of_a_small_group() -> None:
     """The groups heuristic at the root of three-agent instances whose agents
-    all conflict in one chain: a lower bound, and where the group's joint
-    search finishes, exactly the
-    brute-force optimum's extra cost, and when its plans are a solution it is
-    the incumbent, at that cost."""
+    all conflict in one chain: a lower bound; where the group's own search
+    finishes, exactly the brute-force optimum's extra cost, with its plans a
+    solution at that cost kept as the incumbent."""
     checked = exact = 0
     for seed in range(80):
         inst = random_instance(random.Random(700 + seed), 4, 4, 3, 0.2)
@@ -150,6 +149,19 @@ def test_group_bound_is_the_exact_extra_cost_of_a_small_group() -> None:
             assert root.cost + root.h == search.incumbent[0] == truth
             assert validate(inst, search.incumbent[1]) == []
     assert checked >= 5 and exact >= 3
+
+
+def test_failed_low_level_searches_are_not_run_again() -> None:
+    # Agent 0 must pass (0, 1) to reach its goal: kept off it from t = 0, it has no path.
+    g = grid("....", "@.@.")
+    inst = instance(g, [(0, 0), (1, 3)], [(1, 1), (1, 3)])
+    stats: dict = {}  # type: ignore[type-arg]
+    search = CBS(inst, InformationLedger(2), time.monotonic() + 30, stats, True, 100)
+    blocked = ("from", 1, (0, 1), 0, None)
+    assert search._plan(0, (blocked,), None) is None and stats["ll_calls"] == 1
+    assert search._plan(0, (("v", 1, (0, 0), 5, None), blocked), None) is None
+    assert stats["ll_calls"] == 1  # a superset of a failed set: known to fail, not searched
+    assert search._plan(0, (("from", 1, (0, 1), 3, None),), None) is not None and stats["ll_calls"] == 2
 
 
 @configs
