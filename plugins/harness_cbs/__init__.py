@@ -17,7 +17,7 @@ from harness.search import DeadlineExceeded
 
 from .search import CBS, NodeLimit
 
-__version__ = "0.5.0"
+__version__ = "0.5.1"
 
 
 class ConflictBasedSearch(Solver):

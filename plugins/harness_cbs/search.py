@@ -310,12 +310,22 @@ class CBS(JointCosts):
         return CLASSES[sum(self._cardinal_for(node, agent, conflict) for agent in conflict.agents)]
 
     def _choose(self, node: Node) -> Conflict:
-        """The earliest cardinal conflict, else the earliest semi-cardinal, else the earliest."""
+        """A cardinal conflict, else a semi-cardinal one, else any; among those,
+        the one whose pair costs most more together (its WDG weight, where
+        known), then the earliest."""
         if not self.improved:
             return node.conflicts[0]
         rank = max(node.classes)  # classified when the node's heuristic was computed
         self.stats["conflicts"][CLASSES[rank]] += 1
-        return node.conflicts[node.classes.index(rank)]
+        deltas, ids = self.caches.deltas, self.ids
+
+        def weight(conflict: Conflict) -> int:
+            a, b = sorted(conflict.agents)
+            known = deltas.get((ids[a], ids[b], node.constraints[a], node.constraints[b]))
+            return known[0] if known else 0
+
+        chosen = [(weight(c), -i) for i, (c, r) in enumerate(zip(node.conflicts, node.classes)) if r == rank]
+        return node.conflicts[-max(chosen)[1]]
 
     def _heuristic(self, node: Node) -> int:
         """A vertex cover of the conflict graph: CG covers the pairs joined by
