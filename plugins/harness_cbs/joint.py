@@ -20,7 +20,7 @@ from harness.search.timeline import Timeline
 from .cover import weighted_cover
 
 if TYPE_CHECKING:
-    from .search import Node
+    from .search import Caches, Node
 
 PAIR_NODES = 64  # two-agent CBS nodes per WDG edge before its open bound is used
 GROUP_MAX = 16  # the largest conflict-graph component solved jointly for the ``groups`` heuristic
@@ -33,7 +33,7 @@ class JointCosts:
     # group's own search inherits.
     instance: Instance
     ids: tuple[int, ...]
-    caches: Any
+    caches: Caches
     incumbent: tuple[int, list[list[Cell]]] | None
     top: bool
     stats: dict[str, Any]
@@ -93,7 +93,7 @@ class JointCosts:
         """The pairs of agents whose plans in ``joint`` conflict; only the plans
         that differ from the node's are checked against the rest."""
         replaced = {a for a, plan in enumerate(joint) if plan is not node.paths[a]}
-        found = {c.agents for c in node.conflicts if c.agents[0] not in replaced and c.agents[1] not in replaced}
+        found = {tuple(sorted(c.agents)) for c in node.conflicts if not replaced.intersection(c.agents)}
         timeline = Timeline(joint, self.instance.grid.width, self.instance.grid.height)
         for a in replaced:
             found.update(tuple(sorted(c.agents)) for c in timeline.conflicts_of(a, joint[a]))

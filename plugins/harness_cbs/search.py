@@ -196,7 +196,7 @@ class CBS(JointCosts):
                 (a, exit_a, last_a), (b, exit_b, last_b) = split
                 return [(a, ("range", ids[b], exit_a, last_a, None), None),
                         (b, ("range", ids[a], exit_b, last_b, None), None)]  # fmt: skip
-        return self._branches(conflict, self.ids)
+        return self._branches(conflict, ids)
 
     def _arrival(self, node: Node, agent: int, cell: Cell, avoid: frozenset[Cell] | None) -> int | None:
         """The earliest time ``agent`` can be at ``cell`` under its constraints, outside ``avoid``."""
