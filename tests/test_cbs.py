@@ -17,12 +17,14 @@ from harness import InformationLedger, SolveContext, plugins
 from harness.model import GridMap, sum_of_costs
 from harness.validate import validate
 from harness.search import detect
+from harness.search.timeline import flat_row
 from harness_cbs import ConflictBasedSearch
 from harness_cbs.joint import components
-from harness_cbs.search import CBS
+from harness_cbs.search import CBS, CLASSES
 
 CONFIGS = {"wdg": {}, "groups": {"heuristic": "groups"}, "cg": {"heuristic": "cg"}, "no-heuristic": {"heuristic": "none"},
-           "no-corridor": {"corridor": False}, "no-rectangle": {"rectangle": False}, "basic": {"variant": "basic"}}  # fmt: skip
+           "no-corridor": {"corridor": False}, "no-rectangle": {"rectangle": False}, "no-disjoint": {"disjoint": False},
+           "basic": {"variant": "basic"}}  # fmt: skip
 configs = pytest.mark.parametrize("config", list(CONFIGS.values()), ids=list(CONFIGS))
 
 
@@ -118,7 +120,7 @@ def test_pair_weights_are_the_exact_extra_cost_of_planning_together() -> None:
         paths = [search._plan(a, (), None) for a in range(2)]
         if truth is None or None in paths:
             continue
-        root = search._node(((), ()), paths, detect(paths))
+        root = search._node(((), ()), paths, [flat_row(p, inst.grid.width) for p in paths], detect(paths))
         if 2 not in root.classes:
             continue  # no cardinal conflict: no WDG edge
         checked += 1
@@ -139,7 +141,7 @@ def test_group_bound_is_the_exact_extra_cost_of_a_small_group() -> None:
         paths = [search._plan(a, (), None) for a in range(3)]
         if truth is None or None in paths:
             continue
-        root = search._node(((), (), ()), paths, detect(paths))
+        root = search._node(((), (), ()), paths, [flat_row(p, inst.grid.width) for p in paths], detect(paths))
         if len({a for c in root.conflicts for a in c.agents}) < 3 or len(components([c.agents for c in root.conflicts])) != 1:
             continue  # not one group of three
         checked += 1
@@ -162,6 +164,51 @@ def test_failed_low_level_searches_are_not_run_again() -> None:
     assert search._plan(0, (("v", 1, (0, 0), 5, None), blocked), None) is None
     assert stats["ll_calls"] == 1  # a superset of a failed set: known to fail, not searched
     assert search._plan(0, (("from", 1, (0, 1), 3, None),), None) is not None and stats["ll_calls"] == 2
+
+
+class Rechecked(CBS):
+    """A CBS that, at every node, checks the conflict classes and WDG weights
+    the node took over from its parent against ones computed afresh."""
+
+    inherited = 0
+
+    def _heuristic(self, node, parent=None):  # type: ignore[no-untyped-def]
+        h = super()._heuristic(node, parent)
+        fresh = [CLASSES.index(self._classify(node, c)) for c in node.conflicts]
+        assert node.classes == fresh
+        cardinal = {tuple(sorted(c.agents)) for c, rank in zip(node.conflicts, fresh) if rank == 2}
+        assert node.weights == {pair: self._pair_delta(node, *pair, 1 if pair in cardinal else 0)[0]
+                                for pair in node.weights}  # fmt: skip
+        if parent is not None:
+            Rechecked.inherited += sum(id(c) in {id(d) for d in parent[0].conflicts} for c in node.conflicts)
+        return h
+
+
+def test_classes_and_weights_taken_over_from_the_parent_are_exact(movingai) -> None:  # type: ignore[no-untyped-def]
+    for scenario, agents in ((1, 40), (5, 40)):
+        inst = movingai.scenario("random-32-32-20", "random", scenario, agents)
+        search = Rechecked(inst, InformationLedger(agents), time.monotonic() + 60, {}, True, 300_000)
+        paths = search.solve()
+        assert paths is not None and validate(inst, paths) == []
+    assert Rechecked.inherited > 100  # conflicts kept from parents, so their classes were reused
+
+
+def test_disjoint_splitting_pins_one_agent_and_keeps_optimal() -> None:
+    """Two agents meeting head-on in an open 3-wide strip: the pinned child
+    gives the pinned agent its conflict cell as a positive constraint."""
+    g = grid(".....", ".....", ".....")
+    inst = instance(g, [(1, 0), (1, 4)], [(1, 4), (1, 0)])
+    search = CBS(inst, InformationLedger(2), time.monotonic() + 30, {}, True, 1000)
+    paths = [search._plan(a, (), None) for a in range(2)]
+    root = search._node(((), ()), paths, [flat_row(p, g.width) for p in paths], detect(paths))
+    conflict = search._choose(root)
+    (first, keep_off, none), (second, other_off, (pinned, pin)) = search._split(root, conflict)
+    assert none is None and {first, second} == {0, 1} and pinned == first
+    assert pin[0] in ("pv", "pe") and (pin[2], pin[3]) == (keep_off[2], keep_off[3])
+    truth = brute_force_soc(g, list(inst.starts), list(inst.goals))
+    for disjoint in (True, False):
+        output, _, _ = solve(inst, disjoint=disjoint)
+        assert sum_of_costs(output.paths, inst.goals) == truth
 
 
 @configs

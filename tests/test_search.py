@@ -10,7 +10,7 @@ import pytest
 from helpers import grid
 
 from harness.model import GridMap
-from harness.search import ReservationTable, astar, distance_map, space_time_astar
+from harness.search import ReservationTable, astar, distance_map, mdd, space_time_astar
 
 MAPS = ["random-32-32-20", "den312d", "warehouse-10-20-10-2-1", "random-64-64-20"]
 
@@ -86,12 +86,19 @@ def test_astar_avoids_blocked_cells() -> None:
     assert astar(g, (0, 0), (2, 2), blocked=[(1, 0), (0, 1)]) is None
 
 
-def reference_arrival(g, start, goal, vertex, edges, forever, park, horizon, rest_after=-1):  # type: ignore[no-untyped-def]
+def reference_arrival(g, start, goal, vertex, edges, forever, park, horizon, rest_after=-1, marks=None):  # type: ignore[no-untyped-def]
     """Breadth-first over timesteps: the first t the agent can be (and, with park, stay) at goal,
-    having stepped onto it at t (or started there) and t > rest_after."""
+    having stepped onto it at t (or started there) and t > rest_after; ``marks`` (t -> cell)
+    are cells it must be at."""
+    marks = marks or {}
 
     def blocked(cell, t):  # type: ignore[no-untyped-def]
+        if marks.get(t, cell) != cell:
+            return True
         return (cell, t) in vertex or (cell in forever and t >= forever[cell])
+
+    if blocked(start, 0):
+        return None
 
     def stays(t):  # type: ignore[no-untyped-def]
         return not any(blocked(goal, u) for u in range(t, horizon + 2))
@@ -158,6 +165,46 @@ def test_space_time_astar_matches_breadth_first_reference(seed: int) -> None:
         assert a == b or g.adjacent(a, b)
         assert (b, t + 1) not in vertex and (a, b, t) not in edges
         assert not (b in forever and t + 1 >= forever[b])
+
+
+@pytest.mark.parametrize("seed", range(120))
+def test_positive_constraints_match_breadth_first_reference(seed: int) -> None:
+    """Landmarks (be at this cell at this time) among vertex constraints."""
+    rng = random.Random(7000 + seed)
+    g = grid(*["".join("." if rng.random() > 0.2 else "@" for _ in range(6)) for _ in range(5)])
+    free = [tuple(map(int, rc)) for rc in np.argwhere(g.free)]
+    if len(free) < 2:
+        return
+    start, goal = rng.sample(free, 2)
+    table = ReservationTable(g)
+    vertex, marks = set(), {}
+    for _ in range(rng.randint(0, 12)):
+        cell, t = rng.choice(free), rng.randint(1, 12)
+        vertex.add((cell, t))
+        table.block_vertex(cell, t)
+    for _ in range(rng.randint(1, 2)):
+        cell, t = rng.choice(free), rng.randint(0, 9)
+        if marks.setdefault(t, cell) != cell:
+            marks[t] = None  # two cells at once: nothing can meet both
+        table.require_vertex(cell, t)
+    park = rng.random() < 0.7
+    path = space_time_astar(g, start, goal, table, park=park)
+    if None in marks.values():
+        assert path is None  # contradictory landmarks leave no path, whether it parks or not
+        return
+    expected = reference_arrival(g, start, goal, vertex, set(), {}, park, horizon=60, marks=marks)
+    if expected is None:
+        assert path is None
+        return
+    assert path is not None, f"reference reaches the goal at t={expected}"
+    assert len(path) - 1 == expected
+    for t, cell in marks.items():  # an agent that does not park meets those up to its arrival only
+        if park or t < len(path):
+            assert (path[t] if t < len(path) else path[-1]) == cell
+    assert all((cell, t) not in vertex for t, cell in enumerate(path))
+    layers = mdd(g, start, goal, expected, table) if park else None
+    if layers is not None:  # every layer a landmark names is that one cell
+        assert all(layers[t] == {cell} for t, cell in marks.items() if t <= expected)
 
 
 def test_park_waits_until_the_goal_is_free_for_good() -> None:

@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 
 from harness.model import GridMap
-from harness.search import ReservationTable
+from harness.search import ReservationTable, space_time_astar
 from harness.search.conflicts import Conflict, detect
-from harness.search.timeline import Timeline
+from harness.search.timeline import SoftObstacles, Timeline
 
 
 def random_plans(rng: random.Random, size: int, agents: int) -> list[list[tuple[int, int]]]:
@@ -77,7 +77,7 @@ def test_soft_obstacles_equal_a_reservation_table_of_the_others(seed: int) -> No
         for other, plan in enumerate(plans):
             if other != agent:
                 table.reserve_path(_trimmed(plan))
-        vertex, edge, forever, _ = timeline.avoiding(agent).soft_tables()
+        vertex, edge, forever, _ = timeline.avoiding(agent).exact()
         want_vertex, want_edge, want_forever, _ = table.soft_tables()
         assert vertex == want_vertex
         assert edge == {k for k in want_edge if (k // 16) % 16 != k % 16}  # the table also lists waits
@@ -90,3 +90,21 @@ def _trimmed(plan: list[tuple[int, int]]) -> list[tuple[int, int]]:
     while end > 1 and plan[end - 2] == plan[-1]:
         end -= 1
     return plan[:end]
+
+
+def test_a_search_reads_the_shared_view_as_the_exact_one() -> None:
+    """``space_time_astar`` given one agent's view (all rows' tables less its
+    exempt keys) returns the path it returns given plain exact tables."""
+    grid = GridMap("open", np.ones((4, 4), dtype=bool))
+    steered = 0
+    for seed in range(40):
+        rng = random.Random(300 + seed)
+        plans = random_plans(rng, 4, 6)
+        timeline = Timeline(plans, 4, 4)
+        for agent in range(len(plans)):
+            view = timeline.avoiding(agent)
+            goal = (rng.randrange(4), rng.randrange(4))
+            exact = space_time_astar(grid, plans[agent][0], goal, avoid=SoftObstacles(*view.exact()))
+            assert space_time_astar(grid, plans[agent][0], goal, avoid=view) == exact
+            steered += exact != space_time_astar(grid, plans[agent][0], goal)
+    assert steered > 10  # the soft obstacles do change paths, so the comparison means something

@@ -20,6 +20,10 @@ def mdd(grid: GridMap, start: Cell, goal: Cell, cost: int, table: ReservationTab
     source, target = start[0] * width + start[1], goal[0] * width + goal[1]
     if h[source] < 0 or h[source] > cost or table.earliest_rest(goal) > cost or cost > table.latest_rest:
         return None
+    marks = table.landmarks()
+    if marks is None or any(t == 0 and index != source for t, index in marks):
+        return None
+    landmarks = dict(marks)
     vertex, edge, forever = table._vertex, table._edge, table._forever  # noqa: SLF001  (same library)
     neighbors = grid.neighbors
     forward: list[set[int]] = [{source}]
@@ -32,6 +36,8 @@ def mdd(grid: GridMap, start: Cell, goal: Cell, cost: int, table: ReservationTab
                 if (t + 1) * cells + there in vertex or t + 1 >= forever.get(there, INFINITY):
                     continue
                 if there != here and (t * cells + here) * cells + there in edge:
+                    continue
+                if landmarks and landmarks.get(t + 1, there) != there:
                     continue
                 layer.add(there)
         if not layer:

@@ -38,6 +38,8 @@ class ReservationTable:
         self._forever: dict[int, int] = {}  # cell -> first t of a block that never ends
         self._last: dict[int, int] = {}  # cell -> last finite blocked t
         self._rest_after = -1  # the agent may not come to rest at its goal at or before this
+        self._landmarks: dict[int, int] = {}  # t -> the one cell the agent must be at then
+        self._contradicted = False  # two landmarks at one timestep
         #: The agent must have come to rest at its goal by this timestep.
         self.latest_rest = INFINITY
         #: The last timestep any time-bounded constraint mentions.
@@ -71,6 +73,27 @@ class ReservationTable:
         if t > self.horizon:
             self.horizon = t
 
+    def require_vertex(self, cell: Cell, t: int) -> None:
+        """The agent must be at ``cell`` at ``t`` (a positive constraint: CBS's
+        disjoint splitting), so it is barred from every other cell then."""
+        index = cell[0] * self.grid.width + cell[1]
+        if self._landmarks.setdefault(t, index) != index:
+            self._contradicted = True
+        if t > self.horizon:
+            self.horizon = t
+
+    def landmarks(self) -> list[tuple[int, int]] | None:
+        """``(t, flat cell)`` of every positive constraint, in time order; ``None``
+        when they cannot all hold (two cells at one time, or one blocked)."""
+        if self._contradicted:
+            return None
+        marks = sorted(self._landmarks.items())
+        cells = self._cells
+        for t, index in marks:
+            if t * cells + index in self._vertex or t >= self._forever.get(index, INFINITY):
+                return None
+        return marks
+
     def forbid_rest_until(self, t: int) -> None:
         """The agent may pass its goal but not come to rest there at ``t`` or
         earlier (a length constraint: CBS's branch for an agent that parks too early)."""
@@ -97,6 +120,8 @@ class ReservationTable:
 
     def is_free(self, cell: Cell, t: int) -> bool:
         index = cell[0] * self.grid.width + cell[1]
+        if self._landmarks.get(t, index) != index:
+            return False
         return t * self._cells + index not in self._vertex and t < self._forever.get(index, INFINITY)
 
     def can_move(self, a: Cell, b: Cell, t: int) -> bool:
@@ -108,11 +133,18 @@ class ReservationTable:
         """What ``space_time_astar`` reads when this table is its ``avoid``."""
         return self._vertex, self._edge, self._forever, self.horizon
 
+    #: Keys of ``soft_tables`` that do not count (see ``SoftObstacles``): none.
+    exempt: tuple[frozenset[int], frozenset[int], int] = (frozenset(), frozenset(), -1)
+
     def earliest_rest(self, goal: Cell) -> int:
         """The first timestep from which the agent may stay at ``goal`` for good;
         ``INFINITY`` if never."""
         last = self.last_blocked(goal)
-        return INFINITY if last >= INFINITY else max(last, self._rest_after) + 1
+        if last >= INFINITY:
+            return INFINITY
+        away = self.grid.width * goal[0] + goal[1]
+        elsewhere = max((t for t, index in self._landmarks.items() if index != away), default=-1)
+        return max(last, self._rest_after, elsewhere) + 1
 
     def last_blocked(self, cell: Cell) -> int:
         """The last timestep ``cell`` is blocked; ``INFINITY`` if it never frees, -1 if never blocked."""
@@ -165,9 +197,20 @@ def space_time_astar(
         earliest_rest = max(start_time, table.earliest_rest(goal))
         if earliest_rest >= INFINITY or earliest_rest > table.latest_rest:
             return None
+    marks = table.landmarks()
+    if marks is None:
+        return None
+    pins = {t: index for t, index in marks if t >= start_time}
+    if pins.get(start_time, source) != source:
+        return None
+    # A path that stays at its goal must meet every landmark, so a state that
+    # cannot reach one in time is dropped; one that ends at its goal
+    # (``park=False``) meets those up to its end only.
+    guides = [(t, index, distance_table(grid, divmod(index, width))) for t, index in pins.items()] if park else []
     vertex, edge, forever = table._vertex, table._edge, table._forever
     neighbors = grid.neighbors
     soft_vertex, soft_edge, soft_forever, soft_horizon = avoid.soft_tables() if avoid is not None else (None, None, None, 0)
+    own_vertex, own_edge, own_goal = avoid.exempt if avoid is not None else ReservationTable.exempt
     settle = max(table.horizon, soft_horizon) + 1  # from here on all look the same
     limit = max_time if max_time is not None else settle + cells + 1
     if park and table.latest_rest < limit:
@@ -218,6 +261,9 @@ def space_time_astar(
                 continue
             if allowed is not None and there not in allowed:
                 continue
+            if pins:
+                if pins.get(nt, there) != there or (guides and not on_course(guides, nt, there)):
+                    continue
             node = there
             if there == target and (nt < earliest_rest or (here == early and there == cell)):
                 node = early
@@ -236,9 +282,27 @@ def space_time_astar(
                 order ^= order >> 13
             met = clashes
             if soft_vertex is not None:
-                met += (base + there in soft_vertex) + (nt >= soft_forever.get(there, INFINITY))
-                met += there != cell and (edge_base + cell) * cells + there in soft_edge
+                key = base + there
+                if key in soft_vertex and key not in own_vertex:
+                    met += 1
+                if nt >= soft_forever.get(there, INFINITY) and there != own_goal:
+                    met += 1
+                if there != cell:
+                    key = (edge_base + cell) * cells + there
+                    if key in soft_edge and key not in own_edge:
+                        met += 1
             heapq.heappush(heap, (nt + g_left, met, -nt, order, node, state))
     if counters is not None:
         counters["expansions"] = counters.get("expansions", 0) + expansions
     return None
+
+
+def on_course(guides: list[tuple[int, int, list[int]]], t: int, cell: int) -> bool:
+    """Whether an agent at ``cell`` at ``t`` can still be at every landmark
+    ``(time, cell, distances to it)`` still ahead on time."""
+    for when, _, to_mark in guides:
+        if when >= t:
+            gap = to_mark[cell]
+            if gap < 0 or gap > when - t:
+                return False
+    return True

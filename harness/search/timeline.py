@@ -17,26 +17,47 @@ from ..model import Cell
 from .conflicts import Conflict, rest_time
 
 
-class SoftObstacles:
-    """Other agents' plans as ``space_time_astar``'s ``avoid`` reads them."""
+NOTHING: tuple[frozenset[int], frozenset[int], int] = (frozenset(), frozenset(), -1)
 
-    def __init__(self, vertex: set[int], edge: set[int], forever: dict[int, int], horizon: int) -> None:
+
+class SoftObstacles:
+    """Other agents' plans as ``space_time_astar``'s ``avoid`` reads them: the
+    tables of all rows, shared by every agent's view, less ``exempt`` (the
+    vertex and swap keys and the goal of the one row left out, where no other
+    row has them): cheaper than copying the tables per agent."""
+
+    def __init__(self, vertex: set[int], edge: set[int], forever: dict[int, int], horizon: int,
+                 exempt: tuple[frozenset[int] | set[int], frozenset[int] | set[int], int] = NOTHING) -> None:  # fmt: skip
         self._tables = vertex, edge, forever, horizon
+        self.exempt = exempt
 
     def soft_tables(self) -> tuple[set[int], set[int], dict[int, int], int]:
+        """The shared tables; keys in ``exempt`` do not count."""
         return self._tables
+
+    def exact(self) -> tuple[set[int], set[int], dict[int, int], int]:
+        """The tables with ``exempt`` taken out, as plain sets."""
+        vertex, edge, forever, horizon = self._tables
+        own_vertex, own_edge, goal = self.exempt
+        return vertex - own_vertex, edge - own_edge, {c: t for c, t in forever.items() if c != goal}, horizon
 
 
 class Timeline:
-    def __init__(self, paths: Sequence[Sequence[Cell]], width: int, height: int) -> None:
+    """``rows`` (optional) holds each path's ``flat_row``: a search that builds
+    a timeline per node from mostly the same paths keeps them with the paths."""
+
+    def __init__(self, paths: Sequence[Sequence[Cell]], width: int, height: int,
+                 rows: Sequence[tuple[list[int], int]] | None = None) -> None:  # fmt: skip
         self.width, self.size = width, width * height
-        self.rests = np.array([rest_time(p) for p in paths], dtype=np.int64)
+        if rows is None:
+            rows = [flat_row(path, width) for path in paths]
+        self.rests = np.array([rest for _, rest in rows], dtype=np.int64)
         columns = max(len(p) for p in paths) + 1
         self.positions = np.empty((len(paths), columns), dtype=np.int64)
-        for agent, path in enumerate(paths):
-            flat = [r * width + c for r, c in path]
+        for agent, (flat, _) in enumerate(rows):
             self.positions[agent, : len(flat)] = flat
             self.positions[agent, len(flat) :] = flat[-1]
+        self._soft: tuple[set[int], set[int], dict[int, int], set[int], set[int]] | None = None
 
     def _flat(self, path: Sequence[Cell], columns: int) -> np.ndarray:
         flat = np.empty(columns, dtype=np.int64)
@@ -79,16 +100,47 @@ class Timeline:
 
     def avoiding(self, agent: int | None = None) -> SoftObstacles:
         """Every row but ``agent``'s as soft obstacles: their moving cells, the
-        moves that would swap with them, and where they rest from when."""
+        moves that would swap with them, and where they rest from when. The
+        sets of all rows are built once; each call removes one row's own
+        entries (those no other row shares)."""
+        if self._soft is None:
+            self._soft = self._all_rows()
+        vertex, edge, forever, shared_vertex, shared_edge = self._soft
+        horizon = int(self.rests.max())
+        if agent is None:
+            return SoftObstacles(vertex, edge, forever, horizon)
+        own_vertex, own_edge = (set(keys.tolist()) for keys in self._keys(agent))
+        exempt = (own_vertex - shared_vertex, own_edge - shared_edge, int(self.positions[agent, -1]))
+        return SoftObstacles(vertex, edge, forever, horizon, exempt)
+
+    def _keys(self, agent: int | None) -> tuple[np.ndarray, np.ndarray]:
+        """The vertex and swap keys of one row (``None``: all rows), as
+        ``space_time_astar`` indexes them."""
         positions, rests, size = self.positions, self.rests, self.size
-        steps = positions.shape[1] - 1
-        times = np.arange(steps, dtype=np.int64)
-        moving = times[None, :] < rests[:, None]
         if agent is not None:
-            moving[agent] = False
+            positions, rests = positions[agent : agent + 1], rests[agent : agent + 1]
+        times = np.arange(positions.shape[1] - 1, dtype=np.int64)
+        moving = times[None, :] < rests[:, None]
         here, there = positions[:, :-1], positions[:, 1:]
-        vertex = set((here + times * size)[moving].tolist())
-        moved = moving & (here != there)
-        edge = set(((times * size + there) * size + here)[moved].tolist())
-        forever = {int(positions[b, -1]): int(rests[b]) for b in range(len(rests)) if b != agent}
-        return SoftObstacles(vertex, edge, forever, int(rests.max()))
+        vertex = (here + times * size)[moving]
+        edge = ((times * size + there) * size + here)[moving & (here != there)]
+        return vertex, edge
+
+    def _all_rows(self) -> tuple[set[int], set[int], dict[int, int], set[int], set[int]]:
+        tables, shared = [], []
+        for keys in self._keys(None):
+            table = set(keys.tolist())
+            tables.append(table)
+            if len(table) == len(keys):
+                shared.append(set())  # no key twice: found without sorting
+            else:
+                ordered = np.sort(keys)
+                shared.append(set(ordered[1:][ordered[1:] == ordered[:-1]].tolist()))
+        positions, rests = self.positions, self.rests
+        forever = {int(positions[b, -1]): int(rests[b]) for b in range(len(rests))}
+        return tables[0], tables[1], forever, shared[0], shared[1]
+
+
+def flat_row(path: Sequence[Cell], width: int) -> tuple[list[int], int]:
+    """A path's flat cell indices and its rest time, as a ``Timeline`` row."""
+    return [r * width + c for r, c in path], rest_time(path)

@@ -33,6 +33,8 @@ class ConflictBasedSearch(Solver):
                                choices=("wdg", "groups", "cg", "none")),
         "corridor": Parameter(True, "corridor reasoning (improved variant): one split for a head-on meeting in a corridor"),
         "rectangle": Parameter(True, "rectangle reasoning (improved variant): one split for two agents crossing on time"),
+        "disjoint": Parameter(True, "disjoint splitting (improved variant): a vertex or edge conflict's second child "
+                              "pins one agent to the move instead of only keeping the other off it"),
         "max_nodes": Parameter(300_000, "constraint-tree nodes generated before giving up (bounds memory)"),
     }
 
@@ -42,7 +44,7 @@ class ConflictBasedSearch(Solver):
             return SolverOutput("infeasible", message=proof)
         search = CBS(instance, context.ledger, context.deadline, context.stats,
                      self.params["variant"] == "improved", self.params["max_nodes"], self.params["heuristic"],
-                     self.params["corridor"], self.params["rectangle"])  # fmt: skip
+                     self.params["corridor"], self.params["rectangle"], disjoint=self.params["disjoint"])  # fmt: skip
         try:
             paths = search.solve()
         except DeadlineExceeded:

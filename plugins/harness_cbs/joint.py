@@ -41,6 +41,7 @@ class JointCosts:
     deadline: float
     corridors: bool
     rectangles: bool
+    disjoint: bool
 
     def _groups(self, node: Node, pairs: list[tuple[int, int]], weights: dict[tuple[int, int], int]) -> int:
         """The ``groups`` heuristic: per group of conflicting agents, the larger
@@ -123,7 +124,7 @@ class JointCosts:
             if not conflicts:
                 bound, plans = cost, paths
                 break
-            for local, constraint, kept in self._branches(conflicts[0], (self.ids[a], self.ids[b])):
+            for local, constraint, kept in self._branches(conflicts[0], (self.ids[a], self.ids[b]), 0 if self.disjoint else None):
                 agent = pair[local]
                 mine = constraints[local] + (constraint,)
                 path = self._plan(agent, mine, None)
@@ -149,7 +150,8 @@ class JointCosts:
         sub = Instance(inst.grid, tuple(inst.starts[a] for a in group), tuple(inst.goals[a] for a in group))
         stats: dict[str, Any] = {}
         search = type(self)(sub, self.ledger, self.deadline, stats, True, GROUP_NODES, "wdg",  # type: ignore[call-arg]
-                            self.corridors, self.rectangles, tuple(self.ids[a] for a in group), self.caches)  # fmt: skip
+                            self.corridors, self.rectangles, tuple(self.ids[a] for a in group), self.caches,
+                            self.disjoint)  # fmt: skip
         plans, cost = search.search(tuple(node.constraints[a] for a in group), [node.paths[a] for a in group])
         self.stats["group_searches"] = self.stats.get("group_searches", 0) + 1
         self.stats["group_nodes"] = self.stats.get("group_nodes", 0) + stats["hl_expanded"]

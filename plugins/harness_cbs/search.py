@@ -27,7 +27,7 @@ from harness import InformationLedger, Instance
 from harness.model import Cell
 from harness.search import DeadlineExceeded, ReservationTable, mdd, space_time_astar
 from harness.search.conflicts import Conflict, at, detect, rest_time
-from harness.search.timeline import SoftObstacles, Timeline
+from harness.search.timeline import SoftObstacles, Timeline, flat_row
 
 from .cover import vertex_cover, weighted_cover
 from .joint import UNSOLVABLE, JointCosts
@@ -37,7 +37,8 @@ from .symmetry import barrier_cells, corridor_split, rectangle_split
 # move cell -> to between t and t+1; "from" keep off cell from t on; "rest" do
 # not come to rest at the goal (cell) at t or before; "by" come to rest there by t;
 # "range" keep off cell at every timestep 0..t (corridor reasoning); "bar" keep
-# off each cell of the segment cell..to at t, t+1, ... (rectangle reasoning).
+# off each cell of the segment cell..to at t, t+1, ... (rectangle reasoning);
+# "pv" be at cell at t, "pe" move cell -> to between t and t+1 (disjoint splitting).
 Constraint = tuple[str, int, Cell, int, Cell | None]
 CLASSES = ("non-cardinal", "semi-cardinal", "cardinal")
 
@@ -66,10 +67,12 @@ class Caches:
 class Node:
     constraints: tuple[tuple[Constraint, ...], ...]
     paths: list[list[Cell]]
+    rows: list[tuple[list[int], int]]  # each path's flat cells and rest time (``flat_row``)
     cost: int
     conflicts: list[Conflict]
     h: int = 0
     classes: list[int] = field(default_factory=list)  # CLASSES index of each conflict (improved variant)
+    weights: dict[tuple[int, int], int] = field(default_factory=dict)  # WDG weight of each conflicting pair
 
 
 class CBS(JointCosts):
@@ -79,10 +82,11 @@ class CBS(JointCosts):
 
     def __init__(self, instance: Instance, ledger: InformationLedger, deadline: float, stats: dict[str, Any],
                  improved: bool, max_nodes: int, heuristic: str = "wdg", corridors: bool = True,
-                 rectangles: bool = True, ids: tuple[int, ...] | None = None, caches: Caches | None = None) -> None:  # fmt: skip
+                 rectangles: bool = True, ids: tuple[int, ...] | None = None, caches: Caches | None = None,
+                 disjoint: bool = True) -> None:  # fmt: skip
         self.instance, self.ledger, self.deadline, self.stats = instance, ledger, deadline, stats
         self.improved, self.max_nodes, self.heuristic, self.corridors = improved, max_nodes, heuristic, corridors
-        self.rectangles = rectangles
+        self.rectangles, self.disjoint = rectangles, disjoint and improved
         self.ids = ids if ids is not None else tuple(range(instance.agents))
         self.top = caches is None  # a group's search shares its caller's caches
         self.caches = caches or Caches()
@@ -109,7 +113,8 @@ class CBS(JointCosts):
         each agent's cheapest under them, and their cost. Past ``max_nodes``
         the top search raises ``NodeLimit``; a group's search returns ``None``
         and the least f still open, a lower bound on that cost."""
-        root = self._node(constraints, paths, detect(paths))
+        width = self.instance.grid.width
+        root = self._node(constraints, paths, [flat_row(p, width) for p in paths], detect(paths))
         counter = itertools.count()
         heap = [(root.cost + root.h, len(root.conflicts), next(counter), root)]
         grid = self.instance.grid
@@ -128,10 +133,10 @@ class CBS(JointCosts):
             self.stats["hl_expanded"] += 1
             conflict = self._choose(node)
             children = []
-            bypassed = False
+            bypassed: tuple[Node, tuple[int, ...]] | None = None
             # One index of the node's plans serves both branches: each replans one
             # agent against it and checks only that agent's new plan.
-            timeline = Timeline(node.paths, grid.width, grid.height)
+            timeline = Timeline(node.paths, grid.width, grid.height, node.rows)
             for agent, constraint, kept in self._split(node, conflict):
                 constraints = list(node.constraints)
                 constraints[agent] = constraints[agent] + (constraint,)
@@ -140,20 +145,21 @@ class CBS(JointCosts):
                 path = self._plan(agent, constraints[agent], timeline.avoiding(agent) if self.improved else None)
                 if path is None:
                     continue
-                paths = list(node.paths)
-                paths[agent] = path
+                paths, rows = list(node.paths), list(node.rows)
+                paths[agent], rows[agent] = path, flat_row(path, grid.width)
                 others = [c for c in node.conflicts if agent not in c.agents]
                 found = sorted(others + timeline.conflicts_of(agent, path), key=lambda c: (c.time, c.agents))
-                child = self._node(tuple(constraints), paths, found, f)
+                changed = (agent,) if kept is None else (agent, kept[0])
+                child = self._node(tuple(constraints), paths, rows, found, f, (node, changed))
                 if (self.improved and child.cost == node.cost and len(child.conflicts) < len(node.conflicts)):
                     # Bypass: the same cost with fewer conflicts; keep it instead of branching.
-                    node.paths, node.conflicts = child.paths, child.conflicts
+                    node.paths, node.rows, node.conflicts = child.paths, child.rows, child.conflicts
                     self.stats["bypasses"] += 1
-                    bypassed = True
+                    bypassed = (child, changed)  # whose conflicts' classes the node's keep
                     break
                 children.append(child)
             if bypassed:
-                node.h = max(self._heuristic(node), f - node.cost) if self.improved else 0
+                node.h = max(self._heuristic(node, bypassed), f - node.cost) if self.improved else 0
                 heapq.heappush(heap, (node.cost + node.h, len(node.conflicts), next(counter), node))
                 continue
             for child in children:
@@ -170,12 +176,15 @@ class CBS(JointCosts):
     # --- nodes and branching -----------------------------------------------------------------
 
     def _node(self, constraints: tuple[tuple[Constraint, ...], ...], paths: list[list[Cell]],
-              conflicts: list[Conflict], parent_f: int = 0) -> Node:  # fmt: skip
+              rows: list[tuple[list[int], int]], conflicts: list[Conflict], parent_f: int = 0,
+              parent: tuple[Node, tuple[int, ...]] | None = None) -> Node:  # fmt: skip
         """A node; its f is at least its parent's (path-max: its solutions are
-        some of the parent's, so the parent's bound holds for them too)."""
-        node = Node(constraints, paths, sum(rest_time(p) for p in paths), conflicts)
+        some of the parent's, so the parent's bound holds for them too).
+        ``parent`` (the node and the agents whose constraints the child
+        changed) lets conflicts between unchanged agents keep their class."""
+        node = Node(constraints, paths, rows, sum(rest for _, rest in rows), conflicts)
         if self.improved and node.conflicts:
-            node.h = max(self._heuristic(node), parent_f - node.cost)
+            node.h = max(self._heuristic(node, parent), parent_f - node.cost)
         return node
 
     def _split(self, node: Node, conflict: Conflict) -> list[tuple[int, Constraint, tuple[int, Constraint] | None]]:
@@ -196,7 +205,20 @@ class CBS(JointCosts):
                 (a, exit_a, last_a), (b, exit_b, last_b) = split
                 return [(a, ("range", ids[b], exit_a, last_a, None), None),
                         (b, ("range", ids[a], exit_b, last_b, None), None)]  # fmt: skip
-        return self._branches(conflict, ids)
+        positive = self._positive(node, conflict) if self.disjoint else None
+        return self._branches(conflict, ids, positive)
+
+    def _positive(self, node: Node, conflict: Conflict) -> int | None:
+        """Which of the conflict's agents (0 or 1) disjoint splitting pins: the
+        one for which the conflict is not cardinal, if just one is. Its other
+        child then costs nothing, and the pinned child, where the cardinal
+        agent gives way, keeps it from taking its alternatives (on
+        random-32-32-20 with 50 agents, scenario 5, 20 % fewer nodes to the
+        same bound than pinning the cardinal one)."""
+        if conflict.kind == "target":
+            return None
+        a, b = conflict.agents
+        return 1 if self._cardinal_for(node, a, conflict) and not self._cardinal_for(node, b, conflict) else 0
 
     def _arrival(self, node: Node, agent: int, cell: Cell, avoid: frozenset[Cell] | None) -> int | None:
         """The earliest time ``agent`` can be at ``cell`` under its constraints, outside ``avoid``."""
@@ -213,19 +235,40 @@ class CBS(JointCosts):
         return None if path is None else len(path) - 1
 
     @staticmethod
-    def _branches(conflict: Conflict, ids: tuple[int, ...]) -> list[tuple[int, Constraint, tuple[int, Constraint] | None]]:
+    def _branches(conflict: Conflict, ids: tuple[int, ...],
+                  positive: int | None = None) -> list[tuple[int, Constraint, tuple[int, Constraint] | None]]:  # fmt: skip
         """Per child: the agent to replan, its new constraint (naming the other
         agent by its id in ``ids``), and optionally a constraint for the other
-        agent that its current path already meets."""
+        agent that its current path already meets.
+
+        With ``positive`` (0 or 1) a vertex or edge conflict splits disjointly
+        (Li et al. 2019): that agent keeps off the conflict in one child and
+        is pinned to it in the other, where the other agent keeps off. No
+        solution is in both children. Other agents are kept off the pinned
+        move lazily: a later conflict with it has one child only, as the other
+        child's agent has no path."""
         a, b = conflict.agents
         ia, ib = ids[a], ids[b]
         t = conflict.time
         if conflict.kind == "vertex":
             cell = conflict.cells[0]
-            return [(a, ("v", ib, cell, t, None), None), (b, ("v", ia, cell, t, None), None)]
-        if conflict.kind == "edge":
+            pins = (("pv", ib, cell, t, None), ("pv", ia, cell, t, None))
+            children = [(a, ("v", ib, cell, t, None), None), (b, ("v", ia, cell, t, None), None)]
+        elif conflict.kind == "edge":
             cell, following = conflict.cells  # b moves cell -> following, a the other way
-            return [(a, ("e", ib, following, t, cell), None), (b, ("e", ia, cell, t, following), None)]
+            pins = (("pe", ib, following, t, cell), ("pe", ia, cell, t, following))
+            children = [(a, ("e", ib, following, t, cell), None), (b, ("e", ia, cell, t, following), None)]
+        else:
+            return CBS._target_branches(conflict, ia, ib)
+        if positive is not None:
+            pinned, other = conflict.agents[positive], 1 - positive
+            children[other] = (children[other][0], children[other][1], (pinned, pins[positive]))
+        return children  # type: ignore[return-value]
+
+    @staticmethod
+    def _target_branches(conflict: Conflict, ia: int, ib: int) -> list[tuple[int, Constraint, tuple[int, Constraint] | None]]:
+        a, b = conflict.agents
+        t = conflict.time
         goal = conflict.cells[0]  # a rests at goal; b is there at t
         # Either a comes to rest later than t (it may still pass its goal before),
         # or a rests by t and b keeps off a's goal from t on: every solution keeps
@@ -248,6 +291,11 @@ class CBS(JointCosts):
             elif kind == "bar":
                 for here, when in barrier_cells((cell, to, t)):  # type: ignore[arg-type]
                     table.block_vertex(here, when)
+            elif kind == "pv":
+                table.require_vertex(cell, t)
+            elif kind == "pe":
+                table.require_vertex(cell, t)
+                table.require_vertex(to, t + 1)  # type: ignore[arg-type]
             else:
                 table.block_from(cell, t)
         return table
@@ -283,7 +331,7 @@ class CBS(JointCosts):
     # --- MDDs: conflict classes and the CG heuristic -------------------------------------------
 
     def _mdd(self, node: Node, agent: int) -> list[set[Cell]] | None:
-        cost = rest_time(node.paths[agent])
+        cost = node.rows[agent][1]
         key = (self.ids[agent], node.constraints[agent], cost)
         mdds = self.caches.mdds
         if key not in mdds:
@@ -317,17 +365,12 @@ class CBS(JointCosts):
             return node.conflicts[0]
         rank = max(node.classes)  # classified when the node's heuristic was computed
         self.stats["conflicts"][CLASSES[rank]] += 1
-        deltas, ids = self.caches.deltas, self.ids
-
-        def weight(conflict: Conflict) -> int:
-            a, b = sorted(conflict.agents)
-            known = deltas.get((ids[a], ids[b], node.constraints[a], node.constraints[b]))
-            return known[0] if known else 0
-
-        chosen = [(weight(c), -i) for i, (c, r) in enumerate(zip(node.conflicts, node.classes)) if r == rank]
+        weights = node.weights
+        chosen = [(weights.get((min(c.agents), max(c.agents)), 0), -i)
+                  for i, (c, r) in enumerate(zip(node.conflicts, node.classes)) if r == rank]  # fmt: skip
         return node.conflicts[-max(chosen)[1]]
 
-    def _heuristic(self, node: Node) -> int:
+    def _heuristic(self, node: Node, parent: tuple[Node, tuple[int, ...]] | None = None) -> int:
         """A vertex cover of the conflict graph: CG covers the pairs joined by
         cardinal conflicts with unit weights; WDG covers every conflicting pair
         weighted by its exact extra cost (at least 1 where the conflict is
@@ -335,14 +378,24 @@ class CBS(JointCosts):
         small enough, the larger of that cover and the component's own extra
         cost when planned jointly (components share no agent, so the sum is
         still a lower bound)."""
-        node.classes = [CLASSES.index(self._classify(node, c)) for c in node.conflicts]
+        known: dict[int, int] = {}
+        weighed: dict[tuple[int, int], int] = {}
+        if parent is not None and parent[0].classes:
+            before, changed = parent
+            known = {id(c): rank for c, rank in zip(before.conflicts, before.classes)
+                     if c.agents[0] not in changed and c.agents[1] not in changed}  # fmt: skip
+            weighed = {pair: w for pair, w in before.weights.items() if pair[0] not in changed and pair[1] not in changed}
+        node.classes = [known[id(c)] if id(c) in known else CLASSES.index(self._classify(node, c))
+                        for c in node.conflicts]  # fmt: skip
         edges = sorted({tuple(sorted(c.agents)) for c, rank in zip(node.conflicts, node.classes) if rank == 2})
         if self.heuristic == "cg":
             return vertex_cover(edges)  # type: ignore[arg-type]
         if self.heuristic == "none":
             return 0
         pairs = sorted({tuple(sorted(c.agents)) for c in node.conflicts})
-        weights = {(a, b): self._pair_delta(node, a, b, 1 if (a, b) in edges else 0)[0] for a, b in pairs}
+        weights = {(a, b): weighed[a, b] if (a, b) in weighed else self._pair_delta(node, a, b, 1 if (a, b) in edges else 0)[0]
+                   for a, b in pairs}  # fmt: skip
+        node.weights = weights
         if max(weights.values(), default=0) >= UNSOLVABLE:
             return UNSOLVABLE  # a pair with no joint plan: nothing below this node solves
         if self.heuristic == "wdg":
