@@ -193,6 +193,28 @@ def test_classes_and_weights_taken_over_from_the_parent_are_exact(movingai) -> N
     assert Rechecked.inherited > 100  # conflicts kept from parents, so their classes were reused
 
 
+class Forgetful(dict):  # type: ignore[type-arg]
+    def __setitem__(self, key, value) -> None:  # type: ignore[no-untyped-def]
+        pass
+
+
+def test_searches_kept_to_known_mdds_change_nothing(movingai) -> None:  # type: ignore[no-untyped-def]
+    """Replanning inside the MDD of an already known cost returns the same
+    paths, so the whole search is the same as with every search run in full."""
+    inst = movingai.scenario("random-32-32-20", "random", 1, 40)
+    runs = []
+    for remember in (True, False):
+        stats: dict = {}  # type: ignore[type-arg]
+        search = CBS(inst, InformationLedger(40), time.monotonic() + 60, stats, True, 300_000)
+        if not remember:
+            search.caches.costs = Forgetful()
+        paths = search.solve()
+        assert paths is not None
+        runs.append((sum_of_costs(paths, inst.goals), stats["hl_expanded"], stats["ll_expansions"]))
+    assert runs[0][:2] == runs[1][:2] and runs[0][1] > 100
+    assert runs[0][2] < runs[1][2]  # fewer low-level expansions with the cache
+
+
 def test_disjoint_splitting_pins_one_agent_and_keeps_optimal() -> None:
     """Two agents meeting head-on in an open 3-wide strip: the pinned child
     gives the pinned agent its conflict cell as a positive constraint."""

@@ -207,6 +207,31 @@ def test_positive_constraints_match_breadth_first_reference(seed: int) -> None:
         assert all(layers[t] == {cell} for t, cell in marks.items() if t <= expected)
 
 
+@pytest.mark.parametrize("seed", range(60))
+def test_search_confined_to_the_mdd_returns_the_same_path(seed: int) -> None:
+    """Given the MDD of its cheapest cost, the search returns what it returns
+    without it, soft obstacles and all."""
+    from harness.search import mdd_indices
+
+    rng = random.Random(5000 + seed)
+    g = grid(*["".join("." if rng.random() > 0.15 else "@" for _ in range(7)) for _ in range(6)])
+    free = [tuple(map(int, rc)) for rc in np.argwhere(g.free)]
+    if len(free) < 3:
+        return
+    start, goal = rng.sample(free, 2)
+    table, soft = ReservationTable(g), ReservationTable(g)
+    for _ in range(rng.randint(0, 20)):
+        table.block_vertex(rng.choice(free), rng.randint(1, 10))
+    for _ in range(rng.randint(0, 30)):
+        soft.block_vertex(rng.choice(free), rng.randint(1, 12))
+    path = space_time_astar(g, start, goal, table, avoid=soft)
+    if path is None:
+        return
+    layers = mdd_indices(g, start, goal, len(path) - 1, table)
+    assert layers is not None
+    assert space_time_astar(g, start, goal, table, avoid=soft, layers=layers) == path
+
+
 def test_park_waits_until_the_goal_is_free_for_good() -> None:
     g = grid(".....")
     table = ReservationTable(g)

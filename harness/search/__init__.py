@@ -9,7 +9,7 @@ from __future__ import annotations
 from .astar import astar
 from .conflicts import Conflict, detect, rest_time
 from .distance import distance_map, distance_table
-from .mdd import mdd
+from .mdd import mdd, mdd_indices
 from .prioritized import plan_in_order
 from .spacetime import DeadlineExceeded, ReservationTable, space_time_astar
 
@@ -22,6 +22,7 @@ __all__ = [
     "distance_map",
     "distance_table",
     "mdd",
+    "mdd_indices",
     "plan_in_order",
     "rest_time",
     "space_time_astar",

@@ -15,6 +15,13 @@ from .spacetime import INFINITY, ReservationTable
 def mdd(grid: GridMap, start: Cell, goal: Cell, cost: int, table: ReservationTable) -> list[set[Cell]] | None:
     """Layers ``0..cost``: ``layers[t]`` holds the cells of all paths that reach
     ``goal`` at ``cost`` and can stay there for good. ``None`` if there is none."""
+    layers = mdd_indices(grid, start, goal, cost, table)
+    width = grid.width
+    return None if layers is None else [{divmod(i, width) for i in layer} for layer in layers]
+
+
+def mdd_indices(grid: GridMap, start: Cell, goal: Cell, cost: int, table: ReservationTable) -> list[set[int]] | None:
+    """``mdd`` with flat cell indices, as ``space_time_astar(layers=...)`` takes them."""
     width, cells = grid.width, grid.height * grid.width
     h = distance_table(grid, goal)
     source, target = start[0] * width + start[1], goal[0] * width + goal[1]
@@ -53,4 +60,4 @@ def mdd(grid: GridMap, start: Cell, goal: Cell, cost: int, table: ReservationTab
                 if there in layers[t + 1] and (there == here or (t * cells + here) * cells + there not in edge):
                     layers[t].add(here)
                     break
-    return [{divmod(i, width) for i in layer} for layer in layers]
+    return layers

@@ -168,6 +168,7 @@ def space_time_astar(
     salt: int | None = None,
     counters: dict[str, int] | None = None,
     avoid: ReservationTable | SoftObstacles | None = None,
+    layers: Sequence[set[int]] | None = None,
 ) -> list[Cell] | None:
     """A shortest path (fewest timesteps) from ``start`` at ``start_time`` to ``goal``.
 
@@ -182,7 +183,10 @@ def space_time_astar(
     ``counters["expansions"]`` is increased by the states expanded. ``avoid``
     holds soft obstacles (other agents' current paths): among the shortest
     paths, one meeting the fewest of them is returned (a ``ReservationTable``,
-    or a ``Timeline``'s ``SoftObstacles``).
+    or a ``Timeline``'s ``SoftObstacles``). ``layers`` (flat cells per time,
+    an ``mdd_indices`` of the cheapest cost under these reservations) confines
+    the search to them: every cheapest path lies inside, so the answer is the
+    same, found without the dead ends a search under many constraints visits.
     """
     table = reservations or ReservationTable(grid)
     width, cells = grid.width, grid.height * grid.width
@@ -197,6 +201,7 @@ def space_time_astar(
         earliest_rest = max(start_time, table.earliest_rest(goal))
         if earliest_rest >= INFINITY or earliest_rest > table.latest_rest:
             return None
+    last_layer = -1 if layers is None else len(layers) - 1
     marks = table.landmarks()
     if marks is None:
         return None
@@ -260,6 +265,8 @@ def space_time_astar(
             if there != cell and (edge_base + cell) * cells + there in edge:
                 continue
             if allowed is not None and there not in allowed:
+                continue
+            if layers is not None and (nt > last_layer or there not in layers[nt]):
                 continue
             if pins:
                 if pins.get(nt, there) != there or (guides and not on_course(guides, nt, there)):

@@ -9,6 +9,7 @@ under stay-at-target.
 
 from __future__ import annotations
 
+import gc
 from typing import Callable
 
 from harness import Instance, Parameter, SolveContext, Solver, SolverOutput, hookimpl
@@ -45,12 +46,21 @@ class ConflictBasedSearch(Solver):
         search = CBS(instance, context.ledger, context.deadline, context.stats,
                      self.params["variant"] == "improved", self.params["max_nodes"], self.params["heuristic"],
                      self.params["corridor"], self.params["rectangle"], disjoint=self.params["disjoint"])  # fmt: skip
+        # The constraint tree is millions of small objects without cycles; the
+        # cyclic collector's full passes rescan them all and free next to
+        # nothing (50 agents, 60 s: 17 passes freed 816 objects), for 8-16 % of
+        # the time. Reference counting frees all the rest.
+        collecting = gc.isenabled()
+        gc.disable()
         try:
             paths = search.solve()
         except DeadlineExceeded:
             return SolverOutput("timeout", message=f"deadline passed after {context.stats['hl_expanded']} nodes")
         except NodeLimit:
             return SolverOutput("timeout", message=f"constraint tree reached {self.params['max_nodes']} nodes")
+        finally:
+            if collecting:
+                gc.enable()
         if paths is None:
             return SolverOutput("infeasible", message="the constraint tree was exhausted")
         return SolverOutput.solved(paths)

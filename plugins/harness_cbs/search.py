@@ -25,7 +25,7 @@ from typing import Any
 
 from harness import InformationLedger, Instance
 from harness.model import Cell
-from harness.search import DeadlineExceeded, ReservationTable, mdd, space_time_astar
+from harness.search import DeadlineExceeded, ReservationTable, mdd, mdd_indices, space_time_astar
 from harness.search.conflicts import Conflict, at, detect, rest_time
 from harness.search.timeline import SoftObstacles, Timeline, flat_row
 
@@ -60,6 +60,10 @@ class Caches:
     outside: dict[frozenset[Cell], set[int]] = field(default_factory=dict)  # free cells outside a corridor
     # Per agent, constraint sets under which it has no path at all: so has any superset.
     dead_ends: dict[int, list[frozenset[Constraint]]] = field(default_factory=dict)
+    # An agent's cheapest cost under a constraint set, once searched, and then
+    # the flat MDD of that cost, which confines its later searches.
+    costs: dict[tuple[int, tuple[Constraint, ...]], int] = field(default_factory=dict)
+    layers: dict[tuple[int, tuple[Constraint, ...]], list[set[int]] | None] = field(default_factory=dict)
     counters: dict[str, int] = field(default_factory=lambda: {"expansions": 0})
 
 
@@ -304,7 +308,10 @@ class CBS(JointCosts):
         """The agent's cheapest path under its constraints; among those, the one
         meeting the others' current paths (``avoid``) least. A search that
         failed before under some of these constraints is not run again: failed
-        searches cover the whole space-time graph up to the constraints' horizon."""
+        searches cover the whole space-time graph up to the constraints' horizon.
+        Asked again under the same constraints, the search keeps to the MDD of
+        the cost it found (in a constraint tree the same split recurs across
+        branches: on random-32-32-20 with 50 agents, about 50 times per set)."""
         dead_ends = self.caches.dead_ends.setdefault(self.ids[agent], [])
         if dead_ends:
             given = frozenset(constraints)
@@ -321,11 +328,20 @@ class CBS(JointCosts):
                     items.append((about, to[0], to[1], t + 1))
             self.ledger.disclose(self.ids[agent], "constraint", items)
         self.stats["ll_calls"] += 1
-        path = space_time_astar(self.instance.grid, self.instance.starts[agent], self.instance.goals[agent],
-                                self._table(constraints), deadline=self.deadline, counters=self.counters,
-                                avoid=avoid)  # fmt: skip
+        inst, key = self.instance, (self.ids[agent], constraints)
+        table = self._table(constraints)
+        layers = None
+        cost = self.caches.costs.get(key)
+        if cost is not None:  # the same constraints again (the same split in another branch)
+            if key not in self.caches.layers:
+                self.caches.layers[key] = mdd_indices(inst.grid, inst.starts[agent], inst.goals[agent], cost, table)
+            layers = self.caches.layers[key]
+        path = space_time_astar(inst.grid, inst.starts[agent], inst.goals[agent], table, deadline=self.deadline,
+                                counters=self.counters, avoid=avoid, layers=layers)  # fmt: skip
         if path is None:
             dead_ends.append(frozenset(constraints))
+        else:
+            self.caches.costs[key] = rest_time(path)
         return path
 
     # --- MDDs: conflict classes and the CG heuristic -------------------------------------------
