@@ -120,7 +120,7 @@ def test_pair_weights_are_the_exact_extra_cost_of_planning_together() -> None:
         paths = [search._plan(a, (), None) for a in range(2)]
         if truth is None or None in paths:
             continue
-        root = search._node(((), ()), paths, [flat_row(p, inst.grid.width) for p in paths], detect(paths))
+        root = search._node(((), ()), paths, [flat_row(p, inst.grid.width, inst.grid.height) for p in paths], detect(paths))
         if 2 not in root.classes:
             continue  # no cardinal conflict: no WDG edge
         checked += 1
@@ -141,7 +141,7 @@ def test_group_bound_is_the_exact_extra_cost_of_a_small_group() -> None:
         paths = [search._plan(a, (), None) for a in range(3)]
         if truth is None or None in paths:
             continue
-        root = search._node(((), (), ()), paths, [flat_row(p, inst.grid.width) for p in paths], detect(paths))
+        root = search._node(((), (), ()), paths, [flat_row(p, inst.grid.width, inst.grid.height) for p in paths], detect(paths))
         if len({a for c in root.conflicts for a in c.agents}) < 3 or len(components([c.agents for c in root.conflicts])) != 1:
             continue  # not one group of three
         checked += 1
@@ -222,7 +222,7 @@ def test_disjoint_splitting_pins_one_agent_and_keeps_optimal() -> None:
     inst = instance(g, [(1, 0), (1, 4)], [(1, 4), (1, 0)])
     search = CBS(inst, InformationLedger(2), time.monotonic() + 30, {}, True, 1000)
     paths = [search._plan(a, (), None) for a in range(2)]
-    root = search._node(((), ()), paths, [flat_row(p, g.width) for p in paths], detect(paths))
+    root = search._node(((), ()), paths, [flat_row(p, g.width, g.height) for p in paths], detect(paths))
     conflict = search._choose(root)
     (first, keep_off, none), (second, other_off, (pinned, pin)) = search._split(root, conflict)
     assert none is None and {first, second} == {0, 1} and pinned == first

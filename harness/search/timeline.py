@@ -9,7 +9,7 @@ a few array comparisons.
 
 from __future__ import annotations
 
-from typing import Sequence
+from typing import NamedTuple, Sequence
 
 import numpy as np
 
@@ -42,19 +42,37 @@ class SoftObstacles:
         return vertex - own_vertex, edge - own_edge, {c: t for c, t in forever.items() if c != goal}, horizon
 
 
-class Timeline:
-    """``rows`` (optional) holds each path's ``flat_row``: a search that builds
-    a timeline per node from mostly the same paths keeps them with the paths."""
+class Row(NamedTuple):
+    """One path as a ``Timeline`` row: its flat cells, its rest time, and its
+    vertex and swap keys while it moves, as ``space_time_astar`` indexes them."""
 
+    flat: list[int]
+    rest: int
+    vertex: list[int]
+    edge: list[int]
+
+
+def flat_row(path: Sequence[Cell], width: int, height: int) -> Row:
+    """``path`` as a ``Row`` (a search that builds a timeline per node from
+    mostly the same paths keeps each path's row with it)."""
+    size = width * height
+    flat = [r * width + c for r, c in path]
+    rest = rest_time(path)
+    vertex = [t * size + flat[t] for t in range(rest)]
+    edge = [(t * size + flat[t + 1]) * size + flat[t] for t in range(rest) if flat[t + 1] != flat[t]]
+    return Row(flat, rest, vertex, edge)
+
+
+class Timeline:
     def __init__(self, paths: Sequence[Sequence[Cell]], width: int, height: int,
-                 rows: Sequence[tuple[list[int], int]] | None = None) -> None:  # fmt: skip
+                 rows: Sequence[Row] | None = None) -> None:  # fmt: skip
         self.width, self.size = width, width * height
-        if rows is None:
-            rows = [flat_row(path, width) for path in paths]
-        self.rests = np.array([rest for _, rest in rows], dtype=np.int64)
+        self.rows = rows if rows is not None else [flat_row(path, width, height) for path in paths]
+        self.rests = np.array([row.rest for row in self.rows], dtype=np.int64)
         columns = max(len(p) for p in paths) + 1
         self.positions = np.empty((len(paths), columns), dtype=np.int64)
-        for agent, (flat, _) in enumerate(rows):
+        for agent, row in enumerate(self.rows):
+            flat = row.flat
             self.positions[agent, : len(flat)] = flat
             self.positions[agent, len(flat) :] = flat[-1]
         self._soft: tuple[set[int], set[int], dict[int, int], set[int], set[int]] | None = None
@@ -109,38 +127,22 @@ class Timeline:
         horizon = int(self.rests.max())
         if agent is None:
             return SoftObstacles(vertex, edge, forever, horizon)
-        own_vertex, own_edge = (set(keys.tolist()) for keys in self._keys(agent))
-        exempt = (own_vertex - shared_vertex, own_edge - shared_edge, int(self.positions[agent, -1]))
+        row = self.rows[agent]
+        own_vertex, own_edge = set(row.vertex), set(row.edge)
+        exempt = (own_vertex - shared_vertex, own_edge - shared_edge, row.flat[-1])
         return SoftObstacles(vertex, edge, forever, horizon, exempt)
 
-    def _keys(self, agent: int | None) -> tuple[np.ndarray, np.ndarray]:
-        """The vertex and swap keys of one row (``None``: all rows), as
-        ``space_time_astar`` indexes them."""
-        positions, rests, size = self.positions, self.rests, self.size
-        if agent is not None:
-            positions, rests = positions[agent : agent + 1], rests[agent : agent + 1]
-        times = np.arange(positions.shape[1] - 1, dtype=np.int64)
-        moving = times[None, :] < rests[:, None]
-        here, there = positions[:, :-1], positions[:, 1:]
-        vertex = (here + times * size)[moving]
-        edge = ((times * size + there) * size + here)[moving & (here != there)]
-        return vertex, edge
-
     def _all_rows(self) -> tuple[set[int], set[int], dict[int, int], set[int], set[int]]:
-        tables, shared = [], []
-        for keys in self._keys(None):
-            table = set(keys.tolist())
+        tables: list[set[int]] = []
+        shared: list[set[int]] = []
+        for part in ("vertex", "edge"):
+            table: set[int] = set()
+            twice: set[int] = set()
+            for row in self.rows:
+                keys = getattr(row, part)
+                twice.update(table.intersection(keys))  # set operations in C: no loop over keys here
+                table.update(keys)
             tables.append(table)
-            if len(table) == len(keys):
-                shared.append(set())  # no key twice: found without sorting
-            else:
-                ordered = np.sort(keys)
-                shared.append(set(ordered[1:][ordered[1:] == ordered[:-1]].tolist()))
-        positions, rests = self.positions, self.rests
-        forever = {int(positions[b, -1]): int(rests[b]) for b in range(len(rests))}
+            shared.append(twice)
+        forever = {row.flat[-1]: row.rest for row in self.rows}
         return tables[0], tables[1], forever, shared[0], shared[1]
-
-
-def flat_row(path: Sequence[Cell], width: int) -> tuple[list[int], int]:
-    """A path's flat cell indices and its rest time, as a ``Timeline`` row."""
-    return [r * width + c for r, c in path], rest_time(path)

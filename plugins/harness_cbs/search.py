@@ -27,7 +27,7 @@ from harness import InformationLedger, Instance
 from harness.model import Cell
 from harness.search import DeadlineExceeded, ReservationTable, mdd, mdd_indices, space_time_astar
 from harness.search.conflicts import Conflict, at, detect, rest_time
-from harness.search.timeline import SoftObstacles, Timeline, flat_row
+from harness.search.timeline import Row, SoftObstacles, Timeline, flat_row
 
 from .cover import vertex_cover, weighted_cover
 from .joint import UNSOLVABLE, JointCosts
@@ -71,7 +71,7 @@ class Caches:
 class Node:
     constraints: tuple[tuple[Constraint, ...], ...]
     paths: list[list[Cell]]
-    rows: list[tuple[list[int], int]]  # each path's flat cells and rest time (``flat_row``)
+    rows: list[Row]  # each path as a timeline row (``flat_row``)
     cost: int
     conflicts: list[Conflict]
     h: int = 0
@@ -117,11 +117,10 @@ class CBS(JointCosts):
         each agent's cheapest under them, and their cost. Past ``max_nodes``
         the top search raises ``NodeLimit``; a group's search returns ``None``
         and the least f still open, a lower bound on that cost."""
-        width = self.instance.grid.width
-        root = self._node(constraints, paths, [flat_row(p, width) for p in paths], detect(paths))
+        grid = self.instance.grid
+        root = self._node(constraints, paths, [flat_row(p, grid.width, grid.height) for p in paths], detect(paths))
         counter = itertools.count()
         heap = [(root.cost + root.h, len(root.conflicts), next(counter), root)]
-        grid = self.instance.grid
         while heap:
             f, _, _, node = heapq.heappop(heap)
             if time.monotonic() > self.deadline:
@@ -150,7 +149,7 @@ class CBS(JointCosts):
                 if path is None:
                     continue
                 paths, rows = list(node.paths), list(node.rows)
-                paths[agent], rows[agent] = path, flat_row(path, grid.width)
+                paths[agent], rows[agent] = path, flat_row(path, grid.width, grid.height)
                 others = [c for c in node.conflicts if agent not in c.agents]
                 found = sorted(others + timeline.conflicts_of(agent, path), key=lambda c: (c.time, c.agents))
                 changed = (agent,) if kept is None else (agent, kept[0])
@@ -180,13 +179,13 @@ class CBS(JointCosts):
     # --- nodes and branching -----------------------------------------------------------------
 
     def _node(self, constraints: tuple[tuple[Constraint, ...], ...], paths: list[list[Cell]],
-              rows: list[tuple[list[int], int]], conflicts: list[Conflict], parent_f: int = 0,
+              rows: list[Row], conflicts: list[Conflict], parent_f: int = 0,
               parent: tuple[Node, tuple[int, ...]] | None = None) -> Node:  # fmt: skip
         """A node; its f is at least its parent's (path-max: its solutions are
         some of the parent's, so the parent's bound holds for them too).
         ``parent`` (the node and the agents whose constraints the child
         changed) lets conflicts between unchanged agents keep their class."""
-        node = Node(constraints, paths, rows, sum(rest for _, rest in rows), conflicts)
+        node = Node(constraints, paths, rows, sum(row.rest for row in rows), conflicts)
         if self.improved and node.conflicts:
             node.h = max(self._heuristic(node, parent), parent_f - node.cost)
         return node
@@ -347,7 +346,7 @@ class CBS(JointCosts):
     # --- MDDs: conflict classes and the CG heuristic -------------------------------------------
 
     def _mdd(self, node: Node, agent: int) -> list[set[Cell]] | None:
-        cost = node.rows[agent][1]
+        cost = node.rows[agent].rest
         key = (self.ids[agent], node.constraints[agent], cost)
         mdds = self.caches.mdds
         if key not in mdds:
