@@ -62,6 +62,11 @@ class GridMap:
         return divmod(index, self.width)
 
     @cached_property
+    def moves(self) -> tuple[tuple[int, ...], ...]:
+        """For each flat index, itself (a wait) then its ``neighbors``."""
+        return tuple((index, *near) for index, near in enumerate(self.neighbors))
+
+    @cached_property
     def neighbors(self) -> tuple[tuple[int, ...], ...]:
         """For each flat index, the flat indices one move away (no wait)."""
         height, width, free = self.height, self.width, self.free

@@ -213,7 +213,7 @@ def space_time_astar(
     # (``park=False``) meets those up to its end only.
     guides = [(t, index, distance_table(grid, divmod(index, width))) for t, index in pins.items()] if park else []
     vertex, edge, forever = table._vertex, table._edge, table._forever
-    neighbors = grid.neighbors
+    moves = grid.moves
     soft_vertex, soft_edge, soft_forever, soft_horizon = avoid.soft_tables() if avoid is not None else (None, None, None, 0)
     own_vertex, own_edge, own_goal = avoid.exempt if avoid is not None else ReservationTable.exempt
     settle = max(table.horizon, soft_horizon) + 1  # from here on all look the same
@@ -259,8 +259,8 @@ def space_time_astar(
         edge_base = t * cells
         state = t * stride + here
         cell = target if here == early else here
-        for there in (cell, *neighbors[cell]):
-            if base + there in vertex or nt >= forever.get(there, INFINITY):
+        for there in moves[cell]:
+            if base + there in vertex or (there in forever and nt >= forever[there]):
                 continue
             if there != cell and (edge_base + cell) * cells + there in edge:
                 continue
@@ -292,7 +292,7 @@ def space_time_astar(
                 key = base + there
                 if key in soft_vertex and key not in own_vertex:
                     met += 1
-                if nt >= soft_forever.get(there, INFINITY) and there != own_goal:
+                if there in soft_forever and nt >= soft_forever[there] and there != own_goal:
                     met += 1
                 if there != cell:
                     key = (edge_base + cell) * cells + there

@@ -152,15 +152,17 @@ class CBS(JointCosts):
                 paths[agent], rows[agent] = path, flat_row(path, grid.width, grid.height)
                 others = [c for c in node.conflicts if agent not in c.agents]
                 found = sorted(others + timeline.conflicts_of(agent, path), key=lambda c: (c.time, c.agents))
-                changed = (agent,) if kept is None else (agent, kept[0])
-                child = self._node(tuple(constraints), paths, rows, found, f, (node, changed))
-                if (self.improved and child.cost == node.cost and len(child.conflicts) < len(node.conflicts)):
+                cost = node.cost - node.rows[agent].rest + rows[agent].rest
+                if self.improved and cost == node.cost and len(found) < len(node.conflicts):
                     # Bypass: the same cost with fewer conflicts; keep it instead of branching.
-                    node.paths, node.rows, node.conflicts = child.paths, child.rows, child.conflicts
+                    before = Node(node.constraints, node.paths, node.rows, node.cost, node.conflicts,
+                                  classes=node.classes, weights=node.weights)  # fmt: skip
+                    node.paths, node.rows, node.conflicts = paths, rows, found
                     self.stats["bypasses"] += 1
-                    bypassed = (child, changed)  # whose conflicts' classes the node's keep
+                    bypassed = (before, (agent,))  # the classes and weights the node keeps
                     break
-                children.append(child)
+                changed = (agent,) if kept is None else (agent, kept[0])
+                children.append(self._node(tuple(constraints), paths, rows, found, f, (node, changed)))
             if bypassed:
                 node.h = max(self._heuristic(node, bypassed), f - node.cost) if self.improved else 0
                 heapq.heappush(heap, (node.cost + node.h, len(node.conflicts), next(counter), node))
