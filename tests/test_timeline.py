@@ -11,7 +11,7 @@ import pytest
 from harness.model import GridMap
 from harness.search import ReservationTable, space_time_astar
 from harness.search.conflicts import Conflict, detect
-from harness.search.timeline import SoftObstacles, Timeline
+from harness.search.timeline import SoftCounts, SoftObstacles, Timeline, flat_row
 
 
 def random_plans(rng: random.Random, size: int, agents: int) -> list[list[tuple[int, int]]]:
@@ -108,3 +108,26 @@ def test_a_search_reads_the_shared_view_as_the_exact_one() -> None:
             assert space_time_astar(grid, plans[agent][0], goal, avoid=view) == exact
             steered += exact != space_time_astar(grid, plans[agent][0], goal)
     assert steered > 10  # the soft obstacles do change paths, so the comparison means something
+
+
+def test_counts_carried_between_row_sets_equal_tables_built_afresh() -> None:
+    """``SoftCounts`` moved through row sets that differ in a few paths (and
+    sometimes in most) gives every agent the view a fresh ``Timeline`` gives."""
+    rng = random.Random(11)
+    plans = random_plans(rng, 4, 6)
+    rows = [flat_row(p, 4, 4) for p in plans]
+    counts, updated = SoftCounts(), 0
+    for step in range(60):
+        for _ in range(rng.choice((1, 1, 2, 5))):
+            agent = rng.randrange(len(plans))
+            fresh = random_plans(rng, 4, len(plans))[agent]
+            if fresh[-1] in {p[-1] for i, p in enumerate(plans) if i != agent}:
+                continue  # keep last cells distinct
+            plans[agent] = fresh
+            rows[agent] = flat_row(fresh, 4, 4)
+            updated += 1
+        counts.load(list(rows))
+        timeline = Timeline(plans, 4, 4)
+        for agent in range(len(plans)):
+            assert counts.view(agent).exact() == timeline.avoiding(agent).exact()
+    assert updated > 30

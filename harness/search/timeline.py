@@ -39,7 +39,60 @@ class SoftObstacles:
         """The tables with ``exempt`` taken out, as plain sets."""
         vertex, edge, forever, horizon = self._tables
         own_vertex, own_edge, goal = self.exempt
-        return vertex - own_vertex, edge - own_edge, {c: t for c, t in forever.items() if c != goal}, horizon
+        return (set(vertex) - own_vertex, set(edge) - own_edge,
+                {c: t for c, t in forever.items() if c != goal}, horizon)  # fmt: skip
+
+
+class SoftCounts:
+    """Soft-obstacle tables kept from one set of rows to the next: a search
+    that moves between sets differing in a few paths (CBS from node to node)
+    updates those rows' keys instead of rebuilding the tables. Tables count
+    how many rows hold each key; a view handed out is good until the next
+    ``load``."""
+
+    def __init__(self) -> None:
+        self.rows: list[Row] = []
+        self.vertex: dict[int, int] = {}
+        self.edge: dict[int, int] = {}
+        self.forever: dict[int, int] = {}
+
+    def load(self, rows: Sequence[Row]) -> None:
+        changed = [i for i, (old, new) in enumerate(zip(self.rows, rows)) if old is not new]
+        if len(rows) != len(self.rows) or 4 * len(changed) > len(rows):
+            self.vertex, self.edge, self.forever = {}, {}, {}
+            for row in rows:
+                self._add(row)
+        else:
+            for i in changed:
+                self._drop(self.rows[i])
+            for i in changed:
+                self._add(rows[i])
+        self.rows = list(rows)
+        self.horizon = max(row.rest for row in rows)
+
+    def view(self, agent: int) -> SoftObstacles:
+        """Every row but ``agent``'s, as ``Timeline.avoiding`` gives them."""
+        row, vertex, edge = self.rows[agent], self.vertex, self.edge
+        exempt = ({k for k in row.vertex if vertex[k] == 1}, {k for k in row.edge if edge[k] == 1}, row.flat[-1])
+        return SoftObstacles(vertex, edge, self.forever, self.horizon, exempt)  # type: ignore[arg-type]
+
+    def _add(self, row: Row) -> None:
+        vertex, edge = self.vertex, self.edge
+        for key in row.vertex:
+            vertex[key] = vertex.get(key, 0) + 1
+        for key in row.edge:
+            edge[key] = edge.get(key, 0) + 1
+        self.forever[row.flat[-1]] = row.rest
+
+    def _drop(self, row: Row) -> None:
+        for table, keys in ((self.vertex, row.vertex), (self.edge, row.edge)):
+            for key in keys:
+                left = table[key] - 1
+                if left:
+                    table[key] = left
+                else:
+                    del table[key]
+        del self.forever[row.flat[-1]]
 
 
 class Row(NamedTuple):

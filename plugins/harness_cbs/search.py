@@ -27,7 +27,7 @@ from harness import InformationLedger, Instance
 from harness.model import Cell
 from harness.search import DeadlineExceeded, ReservationTable, mdd, mdd_indices, space_time_astar
 from harness.search.conflicts import Conflict, at, detect, rest_time
-from harness.search.timeline import Row, SoftObstacles, Timeline, flat_row
+from harness.search.timeline import Row, SoftCounts, SoftObstacles, Timeline, flat_row
 
 from .cover import vertex_cover, weighted_cover
 from .joint import UNSOLVABLE, JointCosts
@@ -96,6 +96,7 @@ class CBS(JointCosts):
         self.caches = caches or Caches()
         self.counters = self.caches.counters
         self.incumbent: tuple[int, list[list[Cell]]] | None = None  # a known solution (groups heuristic)
+        self.soft = SoftCounts()  # the avoidance table, carried from node to node
         stats.update(hl_expanded=0, hl_generated=0, ll_calls=0, bypasses=0,
                      conflicts=dict.fromkeys(CLASSES[::-1], 0))  # fmt: skip
 
@@ -140,12 +141,14 @@ class CBS(JointCosts):
             # One index of the node's plans serves both branches: each replans one
             # agent against it and checks only that agent's new plan.
             timeline = Timeline(node.paths, grid.width, grid.height, node.rows)
+            if self.improved:
+                self.soft.load(node.rows)
             for agent, constraint, kept in self._split(node, conflict):
                 constraints = list(node.constraints)
                 constraints[agent] = constraints[agent] + (constraint,)
                 if kept is not None:  # a constraint the other agent's current path already meets
                     constraints[kept[0]] = constraints[kept[0]] + (kept[1],)
-                path = self._plan(agent, constraints[agent], timeline.avoiding(agent) if self.improved else None)
+                path = self._plan(agent, constraints[agent], self.soft.view(agent) if self.improved else None)
                 if path is None:
                     continue
                 paths, rows = list(node.paths), list(node.rows)
