@@ -1,9 +1,9 @@
 """Conflict-Based Search (``cbs``): the optimal, fully centralized reference.
 
 ``variant=improved`` (default) adds MDD-based conflict prioritisation,
-bypassing, a conflict-avoidance table, the WDG (or CG) heuristic and corridor
-reasoning; ``variant=basic`` is plain CBS as the paper
-describes it. Both handle target conflicts so that the result stays optimal
+bypassing, a conflict-avoidance table, the WDG (or CG, or groups) heuristic,
+disjoint splitting, and corridor and rectangle reasoning; ``variant=basic`` is
+plain CBS as the paper describes it. Both handle target conflicts so that the result stays optimal
 under stay-at-target.
 """
 
@@ -18,7 +18,7 @@ from harness.search import DeadlineExceeded
 
 from .search import CBS, NodeLimit
 
-__version__ = "0.5.1"
+__version__ = "0.6.0"
 
 
 class ConflictBasedSearch(Solver):
