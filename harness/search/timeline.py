@@ -4,7 +4,8 @@ branch) without running ``detect`` over every plan again.
 
 Row ``a`` holds agent ``a``'s flat cell at each timestep, padded with its goal,
 so vertex, edge and target conflicts of a new plan against all the others are
-a few array comparisons.
+a few array comparisons. ``SoftCounts`` keeps the other agents' plans as
+soft obstacles for the low level from one set of plans to the next.
 """
 
 from __future__ import annotations
@@ -15,6 +16,27 @@ import numpy as np
 
 from ..model import Cell
 from .conflicts import Conflict, rest_time
+
+
+class Row(NamedTuple):
+    """One path as a ``Timeline`` row: its flat cells, its rest time, and its
+    vertex and swap keys while it moves, as ``space_time_astar`` indexes them."""
+
+    flat: list[int]
+    rest: int
+    vertex: list[int]
+    edge: list[int]
+
+
+def flat_row(path: Sequence[Cell], width: int, height: int) -> Row:
+    """``path`` as a ``Row`` (a search that builds a timeline per node from
+    mostly the same paths keeps each path's row with it)."""
+    size = width * height
+    flat = [r * width + c for r, c in path]
+    rest = rest_time(path)
+    vertex = [t * size + flat[t] for t in range(rest)]
+    edge = [(t * size + flat[t + 1]) * size + flat[t] for t in range(rest) if flat[t + 1] != flat[t]]
+    return Row(flat, rest, vertex, edge)
 
 
 NOTHING: tuple[frozenset[int], frozenset[int], int] = (frozenset(), frozenset(), -1)
@@ -95,27 +117,6 @@ class SoftCounts:
         del self.forever[row.flat[-1]]
 
 
-class Row(NamedTuple):
-    """One path as a ``Timeline`` row: its flat cells, its rest time, and its
-    vertex and swap keys while it moves, as ``space_time_astar`` indexes them."""
-
-    flat: list[int]
-    rest: int
-    vertex: list[int]
-    edge: list[int]
-
-
-def flat_row(path: Sequence[Cell], width: int, height: int) -> Row:
-    """``path`` as a ``Row`` (a search that builds a timeline per node from
-    mostly the same paths keeps each path's row with it)."""
-    size = width * height
-    flat = [r * width + c for r, c in path]
-    rest = rest_time(path)
-    vertex = [t * size + flat[t] for t in range(rest)]
-    edge = [(t * size + flat[t + 1]) * size + flat[t] for t in range(rest) if flat[t + 1] != flat[t]]
-    return Row(flat, rest, vertex, edge)
-
-
 class Timeline:
     def __init__(self, paths: Sequence[Sequence[Cell]], width: int, height: int,
                  rows: Sequence[Row] | None = None) -> None:  # fmt: skip
@@ -128,7 +129,6 @@ class Timeline:
             flat = row.flat
             self.positions[agent, : len(flat)] = flat
             self.positions[agent, len(flat) :] = flat[-1]
-        self._soft: tuple[set[int], set[int], dict[int, int], set[int], set[int]] | None = None
 
     def _flat(self, path: Sequence[Cell], columns: int) -> np.ndarray:
         flat = np.empty(columns, dtype=np.int64)
@@ -170,32 +170,11 @@ class Timeline:
         return found
 
     def avoiding(self, agent: int | None = None) -> SoftObstacles:
-        """Every row but ``agent``'s as soft obstacles: their moving cells, the
-        moves that would swap with them, and where they rest from when. The
-        sets of all rows are built once; each call removes one row's own
-        entries (those no other row shares)."""
-        if self._soft is None:
-            self._soft = self._all_rows()
-        vertex, edge, forever, shared_vertex, shared_edge = self._soft
-        horizon = int(self.rests.max())
+        """Every row but ``agent``'s (``None``: every row) as soft obstacles:
+        their moving cells, the moves that would swap with them, and where
+        they rest from when."""
+        counts = SoftCounts()
+        counts.load(self.rows)
         if agent is None:
-            return SoftObstacles(vertex, edge, forever, horizon)
-        row = self.rows[agent]
-        own_vertex, own_edge = set(row.vertex), set(row.edge)
-        exempt = (own_vertex - shared_vertex, own_edge - shared_edge, row.flat[-1])
-        return SoftObstacles(vertex, edge, forever, horizon, exempt)
-
-    def _all_rows(self) -> tuple[set[int], set[int], dict[int, int], set[int], set[int]]:
-        tables: list[set[int]] = []
-        shared: list[set[int]] = []
-        for part in ("vertex", "edge"):
-            table: set[int] = set()
-            twice: set[int] = set()
-            for row in self.rows:
-                keys = getattr(row, part)
-                twice.update(table.intersection(keys))  # set operations in C: no loop over keys here
-                table.update(keys)
-            tables.append(table)
-            shared.append(twice)
-        forever = {row.flat[-1]: row.rest for row in self.rows}
-        return tables[0], tables[1], forever, shared[0], shared[1]
+            return SoftObstacles(counts.vertex, counts.edge, counts.forever, counts.horizon)  # type: ignore[arg-type]
+        return counts.view(agent)
