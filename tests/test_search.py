@@ -119,15 +119,24 @@ def reference_arrival(g, start, goal, vertex, edges, forever, park, horizon, res
     return None
 
 
+def random_task(rng: random.Random, rows: int, cols: int, density: float, least: int = 2):  # type: ignore[no-untyped-def]
+    """A random grid, its free cells and a start and goal on it; ``None`` when
+    fewer than ``least`` cells are free."""
+    g = grid(*["".join("." if rng.random() > density else "@" for _ in range(cols)) for _ in range(rows)])
+    free = [tuple(map(int, rc)) for rc in np.argwhere(g.free)]
+    if len(free) < least:
+        return None
+    start, goal = rng.sample(free, 2)
+    return g, free, start, goal
+
+
 @pytest.mark.parametrize("seed", range(120))
 def test_space_time_astar_matches_breadth_first_reference(seed: int) -> None:
     rng = random.Random(seed)
-    rows = ["".join("." if rng.random() > 0.2 else "@" for _ in range(6)) for _ in range(5)]
-    g = grid(*rows)
-    free = [tuple(map(int, rc)) for rc in np.argwhere(g.free)]
-    if len(free) < 2:
+    task = random_task(rng, 5, 6, 0.2)
+    if task is None:
         return
-    start, goal = rng.sample(free, 2)
+    g, free, start, goal = task
     table = ReservationTable(g)
     vertex, edges, forever = set(), set(), {}
     for _ in range(rng.randint(0, 25)):
@@ -171,11 +180,10 @@ def test_space_time_astar_matches_breadth_first_reference(seed: int) -> None:
 def test_positive_constraints_match_breadth_first_reference(seed: int) -> None:
     """Landmarks (be at this cell at this time) among vertex constraints."""
     rng = random.Random(7000 + seed)
-    g = grid(*["".join("." if rng.random() > 0.2 else "@" for _ in range(6)) for _ in range(5)])
-    free = [tuple(map(int, rc)) for rc in np.argwhere(g.free)]
-    if len(free) < 2:
+    task = random_task(rng, 5, 6, 0.2)
+    if task is None:
         return
-    start, goal = rng.sample(free, 2)
+    g, free, start, goal = task
     table = ReservationTable(g)
     vertex, marks = set(), {}
     for _ in range(rng.randint(0, 12)):
@@ -214,11 +222,10 @@ def test_search_confined_to_the_mdd_returns_the_same_path(seed: int) -> None:
     from harness.search import mdd_indices
 
     rng = random.Random(5000 + seed)
-    g = grid(*["".join("." if rng.random() > 0.15 else "@" for _ in range(7)) for _ in range(6)])
-    free = [tuple(map(int, rc)) for rc in np.argwhere(g.free)]
-    if len(free) < 3:
+    task = random_task(rng, 6, 7, 0.15, least=3)
+    if task is None:
         return
-    start, goal = rng.sample(free, 2)
+    g, free, start, goal = task
     table, soft = ReservationTable(g), ReservationTable(g)
     for _ in range(rng.randint(0, 20)):
         table.block_vertex(rng.choice(free), rng.randint(1, 10))
