@@ -21,6 +21,8 @@ if TYPE_CHECKING:
     from .timeline import SoftObstacles
 
 INFINITY = 1 << 60
+#: Soft-obstacle keys that do not count (see ``SoftObstacles.exempt``): none.
+NO_EXEMPT: tuple[frozenset[int], frozenset[int], int] = (frozenset(), frozenset(), -1)
 
 
 class DeadlineExceeded(Exception):
@@ -133,8 +135,7 @@ class ReservationTable:
         """What ``space_time_astar`` reads when this table is its ``avoid``."""
         return self._vertex, self._edge, self._forever, self.horizon
 
-    #: Keys of ``soft_tables`` that do not count (see ``SoftObstacles``): none.
-    exempt: tuple[frozenset[int], frozenset[int], int] = (frozenset(), frozenset(), -1)
+    exempt = NO_EXEMPT  # as an ``avoid``, every key counts
 
     def earliest_rest(self, goal: Cell) -> int:
         """The first timestep from which the agent may stay at ``goal`` for good;
@@ -215,7 +216,7 @@ def space_time_astar(
     vertex, edge, forever = table._vertex, table._edge, table._forever
     moves = grid.moves
     soft_vertex, soft_edge, soft_forever, soft_horizon = avoid.soft_tables() if avoid is not None else (None, None, None, 0)
-    own_vertex, own_edge, own_goal = avoid.exempt if avoid is not None else ReservationTable.exempt
+    own_vertex, own_edge, own_goal = avoid.exempt if avoid is not None else NO_EXEMPT
     settle = max(table.horizon, soft_horizon) + 1  # from here on all look the same
     limit = max_time if max_time is not None else settle + cells + 1
     if park and table.latest_rest < limit:

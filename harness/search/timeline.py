@@ -16,6 +16,7 @@ import numpy as np
 
 from ..model import Cell
 from .conflicts import Conflict, rest_time
+from .spacetime import NO_EXEMPT
 
 
 class Row(NamedTuple):
@@ -39,9 +40,6 @@ def flat_row(path: Sequence[Cell], width: int, height: int) -> Row:
     return Row(flat, rest, vertex, edge)
 
 
-NOTHING: tuple[frozenset[int], frozenset[int], int] = (frozenset(), frozenset(), -1)
-
-
 class SoftObstacles:
     """Other agents' plans as ``space_time_astar``'s ``avoid`` reads them: the
     tables of all rows, shared by every agent's view, less ``exempt`` (the
@@ -49,7 +47,7 @@ class SoftObstacles:
     row has them): cheaper than copying the tables per agent."""
 
     def __init__(self, vertex: set[int], edge: set[int], forever: dict[int, int], horizon: int,
-                 exempt: tuple[frozenset[int] | set[int], frozenset[int] | set[int], int] = NOTHING) -> None:  # fmt: skip
+                 exempt: tuple[frozenset[int] | set[int], frozenset[int] | set[int], int] = NO_EXEMPT) -> None:  # fmt: skip
         self._tables = vertex, edge, forever, horizon
         self.exempt = exempt
 
