@@ -2,17 +2,21 @@
 
     python benchmarks/bench_cbs.py peer [--limit 30]      # ours vs pymapf, same process, same limit
     python benchmarks/bench_cbs.py success [--limit 120]  # through the harness: SR per row, both variants
+    python benchmarks/bench_cbs.py independence [--limit 120]  # default vs independence=true, 40-60 agents
 
 ``peer`` runs random-32-32-20 random scenarios 1-5 with the first 10, 15, 20,
 25 and 30 agents; the ratio is pymapf time / our time on instances both solve.
 ``success`` runs the paper's protocol rows (random-32-32-20 10-60 agents,
 warehouse 8 and 16) in isolated, bounded child processes and stores them in
-``results/bench-cbs.db``.
+``results/bench-cbs.db``. ``independence`` runs the default and
+``independence=true`` on the hardest random-32-32-20 rows the same way, per
+instance.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import statistics
 import sys
 import time
@@ -84,15 +88,42 @@ def success(dataset, limit: float, basic_limit: float) -> list[str]:  # type: ig
     return lines
 
 
+def independence(dataset, limit: float) -> list[str]:  # type: ignore[no-untyped-def]
+    limit_threads()
+    solver = plugins.get_solver("cbs")
+    lines = ["| agents | scen | default s | independence s | largest group | SOC default / independence |",
+             "|---|---|---|---|---|---|"]  # fmt: skip
+    totals = {False: 0, True: 0}
+    with ResultStore("results/bench-cbs.db") as store:
+        for agents in (40, 50, 60):
+            chosen = [dataset.scenario("random-32-32-20", "random", k, agents) for k in (1, 2, 3, 4, 5)]
+            runs = {flag: [r for r, _ in run_all(solver, {"independence": flag}, chosen, store, limit, 8192)]
+                    for flag in (False, True)}  # fmt: skip
+            for scen, plain, grouped in zip((1, 2, 3, 4, 5), runs[False], runs[True]):
+                cells = []
+                for row in (plain, grouped):
+                    ok = row["status"] == "solved"
+                    totals[row is grouped] += ok
+                    cells.append((f"{row['runtime_s']:.1f}" if ok else row["status"], row["sum_of_costs"] if ok else "-"))
+                largest = json.loads(grouped["stats"] or "{}").get("id_largest_group", "-")
+                lines.append(f"| {agents} | {scen} | {cells[0][0]} | {cells[1][0]} | {largest} | "
+                             f"{cells[0][1]} / {cells[1][1]} |")  # fmt: skip
+                print(lines[-1], file=sys.stderr, flush=True)
+    lines.append(f"\nSolved within {limit:g} s: default {totals[False]}/15, independence {totals[True]}/15")
+    return lines
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
-    parser.add_argument("part", choices=("peer", "success"))
+    parser.add_argument("part", choices=("peer", "success", "independence"))
     parser.add_argument("--limit", type=float)
     parser.add_argument("--basic-limit", type=float, default=30.0)
     args = parser.parse_args()
     dataset = plugins.get_dataset("movingai")(notify=lambda line: print(line, file=sys.stderr))
     if args.part == "peer":
         print("\n".join(peer(dataset, args.limit or 30.0)))
+    elif args.part == "independence":
+        print("\n".join(independence(dataset, args.limit or 120.0)))
     else:
         print("\n".join(success(dataset, args.limit or 120.0, args.basic_limit)))
 

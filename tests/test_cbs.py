@@ -24,6 +24,7 @@ from harness_cbs.search import CBS, CLASSES
 
 CONFIGS = {"wdg": {}, "groups": {"heuristic": "groups"}, "cg": {"heuristic": "cg"}, "no-heuristic": {"heuristic": "none"},
            "no-corridor": {"corridor": False}, "no-rectangle": {"rectangle": False}, "no-disjoint": {"disjoint": False},
+           "independence": {"independence": True}, "independence-groups": {"independence": True, "heuristic": "groups"},
            "basic": {"variant": "basic"}}  # fmt: skip
 configs = pytest.mark.parametrize("config", list(CONFIGS.values()), ids=list(CONFIGS))
 
@@ -359,3 +360,32 @@ def test_node_limit_is_reported_as_timeout(movingai) -> None:  # type: ignore[no
 
 def test_registered_through_its_entry_point() -> None:
     assert plugins.get_solver("cbs") is ConflictBasedSearch
+
+
+def test_independence_agrees_with_one_search_on_movingai(movingai) -> None:  # type: ignore[no-untyped-def]
+    replans = merges = 0
+    for scen in (1, 2, 3):
+        inst = movingai.scenario("random-32-32-20", "random", scen, 25)
+        whole, _, _ = solve(inst)
+        grouped, ledger, stats = solve(inst, independence=True)
+        assert whole.status == grouped.status == "solved"
+        assert sum_of_costs(grouped.paths, inst.goals) == sum_of_costs(whole.paths, inst.goals)
+        assert 1 <= stats["id_largest_group"] <= 25
+        assert sum(stats["conflicts"].values()) == stats["hl_expanded"]  # every group's search is counted
+        assert ledger.information_units > 0
+        replans, merges = replans + stats["id_replans"], merges + stats["id_merges"]
+    assert replans >= 1 and merges >= 1  # both ways of settling a meeting were taken
+
+
+def test_independence_keeps_separate_rooms_apart() -> None:
+    # Two rooms with no way between them, each holding a swap in a corridor with
+    # a bay: each pair must be planned together, never the four at once.
+    rows = ["@@@.@@@", ".......", "@@@@@@@", "@@@.@@@", "......."]
+    g = grid(*rows)
+    inst = instance(g, [(1, 0), (1, 6), (4, 0), (4, 6)], [(1, 6), (1, 0), (4, 6), (4, 0)])
+    room = grid("@@@.@@@", ".......")
+    one = brute_force_soc(room, [(1, 0), (1, 6)], [(1, 6), (1, 0)])
+    output, _, stats = solve(inst, independence=True)
+    assert output.status == "solved" and sum_of_costs(output.paths, inst.goals) == 2 * one
+    assert stats["id_largest_group"] == 2 and stats["id_merges"] == 2
+

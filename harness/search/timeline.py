@@ -90,9 +90,12 @@ class SoftCounts:
         self.rows = list(rows)
         self.horizon = max(row.rest for row in rows)
 
-    def view(self, agent: int) -> SoftObstacles:
-        """Every row but ``agent``'s, as ``Timeline.avoiding`` gives them."""
-        row, vertex, edge = self.rows[agent], self.vertex, self.edge
+    def view(self, agent: int | None) -> SoftObstacles:
+        """Every row but ``agent``'s (``None``: every row), as ``Timeline.avoiding`` gives them."""
+        vertex, edge = self.vertex, self.edge
+        if agent is None:
+            return SoftObstacles(vertex, edge, self.forever, self.horizon)  # type: ignore[arg-type]
+        row = self.rows[agent]
         exempt = ({k for k in row.vertex if vertex[k] == 1}, {k for k in row.edge if edge[k] == 1}, row.flat[-1])
         return SoftObstacles(vertex, edge, self.forever, self.horizon, exempt)  # type: ignore[arg-type]
 
@@ -173,6 +176,4 @@ class Timeline:
         they rest from when."""
         counts = SoftCounts()
         counts.load(self.rows)
-        if agent is None:
-            return SoftObstacles(counts.vertex, counts.edge, counts.forever, counts.horizon)  # type: ignore[arg-type]
         return counts.view(agent)

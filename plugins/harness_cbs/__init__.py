@@ -16,9 +16,10 @@ from harness import Instance, Parameter, SolveContext, Solver, SolverOutput, hoo
 from harness.instances import obvious_infeasibility
 from harness.search import DeadlineExceeded
 
-from .search import CBS, NodeLimit
+from .independence import Independence
+from .search import CBS, Caches, NodeLimit
 
-__version__ = "0.6.0"
+__version__ = "0.7.0"
 
 
 class ConflictBasedSearch(Solver):
@@ -36,16 +37,29 @@ class ConflictBasedSearch(Solver):
         "rectangle": Parameter(True, "rectangle reasoning (improved variant): one split for two agents crossing on time"),
         "disjoint": Parameter(True, "disjoint splitting (improved variant): a vertex or edge conflict's second child "
                               "pins one agent to the move instead of only keeping the other off it"),
-        "max_nodes": Parameter(300_000, "constraint-tree nodes generated before giving up (bounds memory)"),
+        "independence": Parameter(False, "independence detection (improved variant; Standley 2010): plan agents in groups, "
+                                  "merged only where their plans meet and cannot be replanned around each other at the "
+                                  "same cost, one CBS per group"),
+        "max_nodes": Parameter(300_000, "constraint-tree nodes generated before giving up (bounds memory; per group "
+                               "with independence)"),
     }
 
     def solve(self, instance: Instance, context: SolveContext) -> SolverOutput:
         proof = obvious_infeasibility(instance)
         if proof:
             return SolverOutput("infeasible", message=proof)
-        search = CBS(instance, context.ledger, context.deadline, context.stats,
-                     self.params["variant"] == "improved", self.params["max_nodes"], self.params["heuristic"],
-                     self.params["corridor"], self.params["rectangle"], disjoint=self.params["disjoint"])  # fmt: skip
+        improved, caches = self.params["variant"] == "improved", Caches()
+
+        def make(group: tuple[int, ...] | None, max_nodes: int | None, top: bool) -> CBS:
+            sub = instance if group is None else Instance(
+                instance.grid, tuple(instance.starts[a] for a in group), tuple(instance.goals[a] for a in group))
+            return CBS(sub, context.ledger, context.deadline, {} if group is not None else context.stats, improved,
+                       max_nodes or self.params["max_nodes"], self.params["heuristic"], self.params["corridor"],
+                       self.params["rectangle"], group, caches, self.params["disjoint"], top)  # fmt: skip
+
+        search: CBS | Independence = make(None, None, True)
+        if improved and self.params["independence"]:
+            search = Independence(instance, make, context.stats)
         # The constraint tree is millions of small objects without cycles; the
         # cyclic collector's full passes rescan them all and free next to
         # nothing (50 agents, 60 s: 17 passes freed 816 objects), for 8-16 % of
@@ -61,6 +75,7 @@ class ConflictBasedSearch(Solver):
         finally:
             if collecting:
                 gc.enable()
+            context.stats["ll_expansions"] = caches.counters["expansions"]
         if paths is None:
             return SolverOutput("infeasible", message="the constraint tree was exhausted")
         return SolverOutput.solved(paths)

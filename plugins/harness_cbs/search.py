@@ -87,16 +87,18 @@ class CBS(JointCosts):
     def __init__(self, instance: Instance, ledger: InformationLedger, deadline: float, stats: dict[str, Any],
                  improved: bool, max_nodes: int, heuristic: str = "wdg", corridors: bool = True,
                  rectangles: bool = True, ids: tuple[int, ...] | None = None, caches: Caches | None = None,
-                 disjoint: bool = True) -> None:  # fmt: skip
+                 disjoint: bool = True, top: bool | None = None) -> None:  # fmt: skip
         self.instance, self.ledger, self.deadline, self.stats = instance, ledger, deadline, stats
         self.improved, self.max_nodes, self.heuristic, self.corridors = improved, max_nodes, heuristic, corridors
         self.rectangles, self.disjoint = rectangles, disjoint and improved
         self.ids = ids if ids is not None else tuple(range(instance.agents))
-        self.top = caches is None  # a group's search shares its caller's caches
+        self.top = caches is None if top is None else top  # a group's search shares its caller's caches
         self.caches = caches or Caches()
         self.counters = self.caches.counters
         self.incumbent: tuple[int, list[list[Cell]]] | None = None  # a known solution (groups heuristic)
         self.soft = SoftCounts()  # the avoidance table, carried from node to node
+        self.external: list[Row] = []  # rows of agents outside this search, avoided softly
+        self.cap: int | None = None  # stop once no solution can cost this or less
         stats.update(hl_expanded=0, hl_generated=0, ll_calls=0, bypasses=0,
                      conflicts=dict.fromkeys(CLASSES[::-1], 0))  # fmt: skip
 
@@ -104,7 +106,12 @@ class CBS(JointCosts):
         grid = self.instance.grid
         paths: list[list[Cell]] = []
         for agent in range(self.instance.agents):
-            avoid = Timeline(paths, grid.width, grid.height).avoiding() if paths and self.improved else None
+            rows = [flat_row(p, grid.width, grid.height) for p in paths] + self.external
+            avoid = None
+            if rows and self.improved:
+                counts = SoftCounts()
+                counts.load(rows)
+                avoid = counts.view(None)
             path = self._plan(agent, (), avoid)
             if path is None:
                 return None
@@ -126,6 +133,8 @@ class CBS(JointCosts):
             f, _, _, node = heapq.heappop(heap)
             if time.monotonic() > self.deadline:
                 raise DeadlineExceeded
+            if self.cap is not None and f > self.cap:
+                return None, f
             if self.incumbent is not None and self.incumbent[0] <= f:
                 return self._done(self.incumbent[1])
             if not node.conflicts:
@@ -142,7 +151,7 @@ class CBS(JointCosts):
             # agent against it and checks only that agent's new plan.
             timeline = Timeline(node.paths, grid.width, grid.height, node.rows)
             if self.improved:
-                self.soft.load(node.rows)
+                self.soft.load(node.rows + self.external if self.external else node.rows)
             for agent, constraint, kept in self._split(node, conflict):
                 constraints = list(node.constraints)
                 constraints[agent] = constraints[agent] + (constraint,)

@@ -1,0 +1,132 @@
+"""Independence detection (Standley 2010) with CBS for each group: agents
+are planned in groups, and two groups are merged only where their plans meet
+and neither can be replanned around the other at the same cost. Each group's
+plan is optimal for the group alone, so when no two groups' plans meet, their
+sum is a lower bound that is met: the plans are optimal together.
+
+Where the instance falls apart into groups that barely interact, each CBS is
+small and the constraint tree never multiplies one group's choices by
+another's (random-32-32-20, 60 agents, scenario 4: solved in about 210 s with
+a largest group of 35 agents, where one CBS over all 60 is far from done at
+120 s). Where nearly everything ends in one group, the earlier, smaller
+searches are time spent for nothing.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Callable
+
+from harness import Instance
+from harness.model import Cell
+from harness.search.conflicts import detect, rest_time
+from harness.search.timeline import flat_row
+
+from .search import CBS, CLASSES, Constraint
+
+REPLAN_NODES = 2000  # constraint-tree nodes a group may spend on finding a plan around another group
+
+Group = tuple[int, ...]
+
+
+class Independence:
+    """``make(group, max_nodes, top)`` gives a CBS over ``group``'s agents,
+    sharing one cache, its ids those of the whole instance."""
+
+    def __init__(self, instance: Instance, make: Callable[[Group, int | None, bool], CBS], stats: dict[str, Any]) -> None:
+        self.instance, self.make, self.stats = instance, make, stats
+        self.plans: dict[int, list[Cell]] = {}
+        self.group_of: dict[int, Group] = {}
+        stats.update(hl_expanded=0, hl_generated=0, ll_calls=0, bypasses=0, conflicts=dict.fromkeys(CLASSES[::-1], 0),
+                     id_merges=0, id_replans=0, id_largest_group=1)  # fmt: skip
+
+    def solve(self) -> list[list[Cell]] | None:
+        agents = range(self.instance.agents)
+        for agent in agents:
+            if not self._solve((agent,)):
+                return None
+        tried: set[frozenset[Group]] = set()
+        while True:
+            paths = [self.plans[a] for a in agents]
+            meeting = next((c for c in detect(paths) if self.group_of[c.agents[0]] != self.group_of[c.agents[1]]), None)
+            if meeting is None:
+                return paths
+            first, second = sorted((self.group_of[a] for a in meeting.agents), key=len)
+            pair = frozenset((first, second))
+            if pair not in tried:
+                tried.add(pair)
+                if self._replan_around(first, second) or self._replan_around(second, first):
+                    self.stats["id_replans"] += 1
+                    continue
+            self.stats["id_merges"] += 1
+            if not self._solve(tuple(sorted(first + second))):
+                return None
+
+    def _solve(self, group: Group) -> bool:
+        """Plan ``group`` alone, optimally, breaking ties by meeting the other
+        groups' plans least; ``False`` if it has no plan at all."""
+        search = self.make(group, None, True)
+        search.external = self._rows_outside(group)
+        try:
+            found = search.solve()
+        finally:  # a search cut off by the deadline still counts
+            self._count(search.stats)
+        if found is None:
+            return False
+        for agent, path in zip(group, found):
+            self.plans[agent], self.group_of[agent] = path, group
+        self.stats["id_largest_group"] = max(self.stats["id_largest_group"], len(group))
+        return True
+
+    def _replan_around(self, group: Group, other: Group) -> bool:
+        """Another plan for ``group`` at the same cost that keeps clear of
+        ``other``'s plans (within ``REPLAN_NODES``), taken if found."""
+        cost = sum(rest_time(self.plans[a]) for a in group)
+        search = self.make(group, REPLAN_NODES, False)
+        search.external = self._rows_outside(group)
+        search.cap = cost
+        constraints = tuple(self._clear_of(agent, other) for agent in group)
+        try:
+            paths = [search._plan(local, constraint, None) for local, constraint in enumerate(constraints)]
+            if any(path is None for path in paths):
+                return False
+            found, _ = search.search(constraints, paths)  # type: ignore[arg-type]
+        finally:
+            self._count(search.stats)
+        if found is None or sum(rest_time(p) for p in found) != cost:
+            return False
+        for agent, path in zip(group, found):
+            self.plans[agent] = path
+        return True
+
+    def _clear_of(self, agent: int, other: Group) -> tuple[Constraint, ...]:
+        """Constraints keeping ``agent`` off every cell and swap of ``other``'s
+        plans, and from resting at its goal before they have all passed it."""
+        goal = self.instance.goals[agent]
+        found: list[Constraint] = []
+        passes: tuple[int, int] | None = None  # (last time another plan is on our goal, whose)
+        for x in other:
+            path = self.plans[x]
+            rest = rest_time(path)
+            for t in range(rest):
+                found.append(("v", x, path[t], t, None))
+                if path[t + 1] != path[t]:
+                    found.append(("e", x, path[t + 1], t, path[t]))
+            found.append(("from", x, path[rest], rest, None))
+            for t, cell in enumerate(path):
+                if cell == goal and (passes is None or t > passes[0]):
+                    passes = (t, x)
+        if passes is not None:
+            found.append(("rest", passes[1], goal, passes[0], None))
+        return tuple(found)
+
+    def _rows_outside(self, group: Group) -> list:
+        grid, inside = self.instance.grid, set(group)
+        return [flat_row(path, grid.width, grid.height) for agent, path in self.plans.items() if agent not in inside]
+
+    def _count(self, stats: dict[str, Any]) -> None:
+        for key, value in stats.items():
+            if key == "conflicts":
+                for rank, n in value.items():
+                    self.stats["conflicts"][rank] += n
+            elif isinstance(value, int) and not key.startswith("id_") and key != "ll_expansions":
+                self.stats[key] = self.stats.get(key, 0) + value
