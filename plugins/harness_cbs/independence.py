@@ -6,9 +6,9 @@ sum is a lower bound that is met: the plans are optimal together.
 
 Where the instance falls apart into groups that barely interact, each CBS is
 small and the constraint tree never multiplies one group's choices by
-another's (random-32-32-20, 60 agents, scenario 4: solved in about 210 s with
-a largest group of 35 agents, where one CBS over all 60 is far from done at
-120 s). Where nearly everything ends in one group, the earlier, smaller
+another's (random-32-32-20, 60 agents, scenario 4: solved in about 210 s in
+a diagnostic run, its largest group 35 agents, where one CBS over all 60 is
+far from done at 120 s). Where nearly everything ends in one group, the earlier, smaller
 searches are time spent for nothing.
 """
 
@@ -19,7 +19,7 @@ from typing import Any, Callable
 from harness import Instance
 from harness.model import Cell
 from harness.search.conflicts import detect, rest_time
-from harness.search.timeline import flat_row
+from harness.search.timeline import Row, flat_row
 
 from .search import CBS, CLASSES, Constraint
 
@@ -119,7 +119,7 @@ class Independence:
             found.append(("rest", passes[1], goal, passes[0], None))
         return tuple(found)
 
-    def _rows_outside(self, group: Group) -> list:
+    def _rows_outside(self, group: Group) -> list[Row]:
         grid, inside = self.instance.grid, set(group)
         return [flat_row(path, grid.width, grid.height) for agent, path in self.plans.items() if agent not in inside]
 
