@@ -19,7 +19,7 @@ from harness.search import DeadlineExceeded
 from .independence import Independence
 from .search import CBS, Caches, NodeLimit
 
-__version__ = "0.7.0"
+__version__ = "0.7.1"
 
 
 class ConflictBasedSearch(Solver):

@@ -1,6 +1,7 @@
 """Independence detection (Standley 2010) with CBS for each group: agents
 are planned in groups, and two groups are merged only where their plans meet
-and neither can be replanned around the other at the same cost. Each group's
+and neither can be replanned around the other at the same cost (with every
+group that meets them at that moment). Each group's
 plan is optimal for the group alone, so when no two groups' plans meet, their
 sum is a lower bound that is met: the plans are optimal together.
 
@@ -58,8 +59,22 @@ class Independence:
                     self.stats["id_replans"] += 1
                     continue
             self.stats["id_merges"] += 1
-            if not self._solve(tuple(sorted(first + second))):
+            if not self._solve(self._merged(paths, first + second)):
                 return None
+
+    def _merged(self, paths: list[list[Cell]], merging: Group) -> Group:
+        """``merging`` and, going through the current meetings in time order,
+        every group whose plans meet one already taken in. Taking in one
+        group at a time solved a group grown by one agent afresh each time
+        (random-32-32-20, 50 agents, scenario 5: groups of 20, 21 and 22 agents
+        one after the other, 30-40 s each, and a timeout; all at once: solved,
+        largest group 28, in about 65 s)."""
+        merged = set(merging)
+        for conflict in detect(paths):
+            a, b = conflict.agents
+            if (a in merged) != (b in merged):
+                merged.update(self.group_of[b if a in merged else a])
+        return tuple(sorted(merged))
 
     def _solve(self, group: Group) -> bool:
         """Plan ``group`` alone, optimally, breaking ties by meeting the other
