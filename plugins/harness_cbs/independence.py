@@ -18,7 +18,7 @@ from typing import Any, Callable
 
 from harness import Instance
 from harness.model import Cell
-from harness.search.conflicts import detect, rest_time
+from harness.search.conflicts import Conflict, detect, rest_time
 from harness.search.timeline import Row, flat_row
 
 from .search import CBS, CLASSES, Constraint
@@ -47,10 +47,10 @@ class Independence:
         tried: set[frozenset[Group]] = set()
         while True:
             paths = [self.plans[a] for a in agents]
-            meeting = next((c for c in detect(paths) if self.group_of[c.agents[0]] != self.group_of[c.agents[1]]), None)
-            if meeting is None:
+            meetings = [c for c in detect(paths) if self.group_of[c.agents[0]] != self.group_of[c.agents[1]]]
+            if not meetings:
                 return paths
-            first, second = sorted((self.group_of[a] for a in meeting.agents), key=len)
+            first, second = sorted((self.group_of[a] for a in meetings[0].agents), key=len)
             pair = frozenset((first, second))
             if pair not in tried:
                 tried.add(pair)
@@ -58,18 +58,18 @@ class Independence:
                     self.stats["id_replans"] += 1
                     continue
             self.stats["id_merges"] += 1
-            if not self._solve(self._merged(paths, first + second)):
+            if not self._solve(self._merged(meetings, first + second)):
                 return None
 
-    def _merged(self, paths: list[list[Cell]], merging: Group) -> Group:
-        """``merging`` and, going through the current meetings in time order,
+    def _merged(self, meetings: list[Conflict], merging: Group) -> Group:
+        """``merging`` and, going through the current ``meetings`` in time order,
         every group whose plans meet one already taken in. Taking in one
         group at a time solved a group grown by one agent afresh each time
         (random-32-32-20, 50 agents, scenario 5: groups of 20, 21 and 22 agents
         one after the other, 30-40 s each, and a timeout; all at once: solved,
         largest group 28, in about 65 s)."""
         merged = set(merging)
-        for conflict in detect(paths):
+        for conflict in meetings:
             a, b = conflict.agents
             if (a in merged) != (b in merged):
                 merged.update(self.group_of[b if a in merged else a])

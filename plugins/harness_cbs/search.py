@@ -105,8 +105,8 @@ class CBS(JointCosts):
     def solve(self) -> list[list[Cell]] | None:
         grid = self.instance.grid
         paths: list[list[Cell]] = []
+        rows = list(self.external)  # the agents outside, then those planned so far
         for agent in range(self.instance.agents):
-            rows = [flat_row(p, grid.width, grid.height) for p in paths] + self.external
             avoid = None
             if rows and self.improved:
                 counts = SoftCounts()
@@ -116,6 +116,7 @@ class CBS(JointCosts):
             if path is None:
                 return None
             paths.append(path)
+            rows.append(flat_row(path, grid.width, grid.height))
         found, _ = self.search(tuple(() for _ in paths), paths)
         return found
 
