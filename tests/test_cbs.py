@@ -25,7 +25,7 @@ from harness_cbs.search import CBS, CLASSES
 CONFIGS = {"wdg": {}, "groups": {"heuristic": "groups"}, "cg": {"heuristic": "cg"}, "no-heuristic": {"heuristic": "none"},
            "no-corridor": {"corridor": False}, "no-rectangle": {"rectangle": False}, "no-disjoint": {"disjoint": False},
            "independence": {"independence": True}, "independence-groups": {"independence": True, "heuristic": "groups"},
-           "basic": {"variant": "basic"}}  # fmt: skip
+           "cardinal-first": {"choice": "cardinal"}, "basic": {"variant": "basic"}}  # fmt: skip
 configs = pytest.mark.parametrize("config", list(CONFIGS.values()), ids=list(CONFIGS))
 
 

@@ -43,3 +43,18 @@ def test_a_component_too_big_to_search_still_gets_a_lower_bound(monkeypatch) -> 
     monkeypatch.setattr(cover, "BUDGET", 1)
     bound = cover.weighted_cover(weights)
     assert 0 < bound < exact  # admissible, and indeed the fallback (weaker) was taken
+
+
+def test_memo_gives_the_same_covers_and_is_read(monkeypatch) -> None:  # type: ignore[no-untyped-def]
+    memo: dict = {}  # type: ignore[type-arg]
+    graphs = [random_graph(seed, 2 + seed % 6, 3) for seed in range(40)]
+    for weights in graphs + graphs:  # the second pass reads every component from the memo
+        if weights:
+            assert cover.weighted_cover(weights, memo) == cover.weighted_cover(weights)
+    assert memo and all(len({u for u, _, _ in key} | {v for _, v, _ in key}) > 2 for key in memo)
+    triangle = {(0, 1): 1, (1, 2): 1, (0, 2): 1}
+    poisoned = {frozenset((u, v, w) for (u, v), w in triangle.items()): 7}
+    assert cover.weighted_cover(triangle, poisoned) == 7 and cover.weighted_cover(triangle) == 2
+    monkeypatch.setattr(cover, "MEMO_SIZE", 1)
+    cover.weighted_cover({(5, 6): 1, (6, 7): 1}, poisoned)  # full: starts afresh
+    assert list(poisoned.values()) == [1]

@@ -1,6 +1,7 @@
 """Conflict-Based Search (``cbs``): the optimal, fully centralized reference.
 
-``variant=improved`` (default) adds MDD-based conflict prioritisation,
+``variant=improved`` (default) adds MDD-based conflict prioritisation (learnt
+per instance, ``choice.py``),
 bypassing, a conflict-avoidance table, the WDG (or CG, or groups) heuristic,
 disjoint splitting, and corridor and rectangle reasoning; ``variant=basic`` is
 plain CBS as the paper describes it. Both handle target conflicts so that the result stays optimal
@@ -19,7 +20,7 @@ from harness.search import DeadlineExceeded
 from .independence import Independence
 from .search import CBS, Caches, NodeLimit
 
-__version__ = "0.7.1"
+__version__ = "0.8.0"
 
 
 class ConflictBasedSearch(Solver):
@@ -37,6 +38,10 @@ class ConflictBasedSearch(Solver):
         "rectangle": Parameter(True, "rectangle reasoning (improved variant): one split for two agents crossing on time"),
         "disjoint": Parameter(True, "disjoint splitting (improved variant): a vertex or edge conflict's second child "
                               "pins one agent to the move instead of only keeping the other off it"),
+        "choice": Parameter("adaptive", "which conflict a node splits on (improved variant): 'adaptive' (the kind whose "
+                            "splits lately raised their children's f most: cardinal, or semi-cardinal between agents "
+                            "that cost nothing more together, ...) or 'cardinal' (cardinal first, then semi-cardinal)",
+                            choices=("adaptive", "cardinal")),
         "independence": Parameter(False, "independence detection (improved variant; Standley 2010): plan agents in groups, "
                                   "merged only where their plans meet and cannot be replanned around each other at the "
                                   "same cost, one CBS per group"),
@@ -55,7 +60,8 @@ class ConflictBasedSearch(Solver):
                 instance.grid, tuple(instance.starts[a] for a in group), tuple(instance.goals[a] for a in group))
             return CBS(sub, context.ledger, context.deadline, {} if group is not None else context.stats, improved,
                        max_nodes or self.params["max_nodes"], self.params["heuristic"], self.params["corridor"],
-                       self.params["rectangle"], group, caches, self.params["disjoint"], top)  # fmt: skip
+                       self.params["rectangle"], group, caches, self.params["disjoint"], top,
+                       self.params["choice"] == "adaptive")  # fmt: skip
 
         search: CBS | Independence = make(None, None, True)
         if improved and self.params["independence"]:

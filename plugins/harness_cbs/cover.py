@@ -10,18 +10,23 @@ from __future__ import annotations
 
 from collections import defaultdict
 
-BUDGET = 2_000  # branch-and-bound steps per component before settling for a matching bound
+BUDGET = 300  # branch-and-bound steps per component before settling for a matching bound
+MEMO_SIZE = 100_000  # components remembered before the memo starts afresh
 
 
-def vertex_cover(edges: list[tuple[int, int]]) -> int:
+def vertex_cover(edges: list[tuple[int, int]], memo: dict[frozenset[tuple[int, int, int]], int] | None = None) -> int:
     """Size of a minimum vertex cover (unit weights)."""
-    return weighted_cover({edge: 1 for edge in edges})
+    return weighted_cover({edge: 1 for edge in edges}, memo)
 
 
-def weighted_cover(weights: dict[tuple[int, int], int]) -> int:
+def weighted_cover(weights: dict[tuple[int, int], int], memo: dict[frozenset[tuple[int, int, int]], int] | None = None) -> int:
     """Least ``sum x`` with ``x_u + x_v >= w`` on every edge, summed over the
     graph's components; a component too big to search exactly gets a greedy
-    matching's weight instead: its edges share no end, so it is still a lower bound."""
+    matching's weight instead: its edges share no end, so it is still a lower bound.
+    ``memo`` keeps each component's value by its weighted edges: a node's
+    children share every component but the replanned agent's (random-32-32-20,
+    60 agents, scenario 5, 40 s: 49,616 nodes with it, 45,024 without; splitting
+    free pairs first, which leaves larger conflict graphs, 26,824 and 6,763)."""
     neighbours: dict[int, dict[int, int]] = defaultdict(dict)
     for (u, v), w in weights.items():
         neighbours[u][v] = max(w, neighbours[u].get(v, 0))
@@ -39,7 +44,16 @@ def weighted_cover(weights: dict[tuple[int, int], int]) -> int:
                 if v not in seen:
                     seen.add(v)
                     stack.append(v)
-        total += _component_cover(component, neighbours)
+        if memo is None or len(component) == 2:
+            total += _component_cover(component, neighbours)
+            continue
+        key = frozenset((u, v, w) for u in component for v, w in neighbours[u].items() if u < v)
+        known = memo.get(key)
+        if known is None:
+            if len(memo) >= MEMO_SIZE:
+                memo.clear()
+            known = memo[key] = _component_cover(component, neighbours)
+        total += known
     return total
 
 

@@ -42,6 +42,7 @@ class JointCosts:
     corridors: bool
     rectangles: bool
     disjoint: bool
+    prioritiser: Any
 
     def _groups(self, node: Node, pairs: list[tuple[int, int]], weights: dict[tuple[int, int], int]) -> int:
         """The ``groups`` heuristic: per group of conflicting agents, the larger
@@ -73,7 +74,8 @@ class JointCosts:
         total, joint = 0, list(node.paths)
         for group in groups:
             inside = set(group)
-            cover = weighted_cover({(a, b): w for (a, b), w in weights.items() if w > 0 and a in inside and b in inside})
+            cover = weighted_cover({(a, b): w for (a, b), w in weights.items() if w > 0 and a in inside and b in inside},
+                                   self.caches.covers)  # fmt: skip
             if len(group) == 2:
                 extra, plans = self._pair_delta(node, group[0], group[1], 0)
             elif len(group) <= GROUP_MAX:
@@ -151,7 +153,7 @@ class JointCosts:
         stats: dict[str, Any] = {}
         search = type(self)(sub, self.ledger, self.deadline, stats, True, GROUP_NODES, "wdg",  # type: ignore[call-arg]
                             self.corridors, self.rectangles, tuple(self.ids[a] for a in group), self.caches,
-                            self.disjoint)  # fmt: skip
+                            self.disjoint, adaptive=self.prioritiser.adaptive)  # fmt: skip
         plans, cost = search.search(tuple(node.constraints[a] for a in group), [node.paths[a] for a in group])
         self.stats["group_searches"] = self.stats.get("group_searches", 0) + 1
         self.stats["group_nodes"] = self.stats.get("group_nodes", 0) + stats["hl_expanded"]

@@ -7,7 +7,7 @@ comes to rest later, or the other keeps off that goal from then on; the two bran
 cover every solution, so the search stays optimal. The improved variant adds
 a conflict-avoidance table in the low level (among cheapest paths, the one
 meeting the other agents' paths least), conflict prioritisation through MDDs
-(cardinal, then semi-cardinal), bypassing, path-max, the WDG or CG heuristic
+(``choice.py``), bypassing, path-max, the WDG or CG heuristic
 (vertex covers of the cardinal conflict graph, weighted by each pair's extra
 cost or not; ``cover.py``) or WDG raised to small conflict groups' joint extra
 costs (``groups``: a CBS over each group, which also yields a solution when the
@@ -29,6 +29,7 @@ from harness.search import DeadlineExceeded, ReservationTable, mdd, mdd_indices,
 from harness.search.conflicts import Conflict, at, detect, rest_time
 from harness.search.timeline import Row, SoftCounts, SoftObstacles, Timeline, flat_row
 
+from .choice import Prioritiser
 from .cover import vertex_cover, weighted_cover
 from .joint import UNSOLVABLE, JointCosts
 from .symmetry import barrier_cells, corridor_split, rectangle_split
@@ -64,6 +65,8 @@ class Caches:
     # the flat MDD of that cost, which confines its later searches.
     costs: dict[tuple[int, tuple[Constraint, ...]], int] = field(default_factory=dict)
     layers: dict[tuple[int, tuple[Constraint, ...]], list[set[int]] | None] = field(default_factory=dict)
+    # Vertex covers of conflict-graph components: siblings share all but one agent's pairs.
+    covers: dict[frozenset[tuple[int, int, int]], int] = field(default_factory=dict)
     counters: dict[str, int] = field(default_factory=lambda: {"expansions": 0})
 
 
@@ -87,7 +90,7 @@ class CBS(JointCosts):
     def __init__(self, instance: Instance, ledger: InformationLedger, deadline: float, stats: dict[str, Any],
                  improved: bool, max_nodes: int, heuristic: str = "wdg", corridors: bool = True,
                  rectangles: bool = True, ids: tuple[int, ...] | None = None, caches: Caches | None = None,
-                 disjoint: bool = True, top: bool | None = None) -> None:  # fmt: skip
+                 disjoint: bool = True, top: bool | None = None, adaptive: bool = True) -> None:  # fmt: skip
         self.instance, self.ledger, self.deadline, self.stats = instance, ledger, deadline, stats
         self.improved, self.max_nodes, self.heuristic, self.corridors = improved, max_nodes, heuristic, corridors
         self.rectangles, self.disjoint = rectangles, disjoint and improved
@@ -99,6 +102,7 @@ class CBS(JointCosts):
         self.soft = SoftCounts()  # the avoidance table, carried from node to node
         self.external: list[Row] = []  # rows of agents outside this search, avoided softly
         self.cap: int | None = None  # stop once no solution can cost this or less
+        self.prioritiser = Prioritiser(adaptive)
         stats.update(hl_expanded=0, hl_generated=0, ll_calls=0, bypasses=0,
                      conflicts=dict.fromkeys(CLASSES[::-1], 0))  # fmt: skip
 
@@ -180,6 +184,8 @@ class CBS(JointCosts):
                 node.h = max(self._heuristic(node, bypassed), f - node.cost) if self.improved else 0
                 heapq.heappush(heap, (node.cost + node.h, len(node.conflicts), next(counter), node))
                 continue
+            if self.improved:
+                self.prioritiser.learn(f, [child.cost + child.h for child in children])
             for child in children:
                 self.stats["hl_generated"] += 1
                 heapq.heappush(heap, (child.cost + child.h, len(child.conflicts), next(counter), child))
@@ -388,17 +394,13 @@ class CBS(JointCosts):
         return CLASSES[sum(self._cardinal_for(node, agent, conflict) for agent in conflict.agents)]
 
     def _choose(self, node: Node) -> Conflict:
-        """A cardinal conflict, else a semi-cardinal one, else any; among those,
-        the one whose pair costs most more together (its WDG weight, where
-        known), then the earliest."""
+        """The first conflict (basic variant), or the prioritiser's choice
+        (``choice.py``) from the classes and weights the node's heuristic found."""
         if not self.improved:
             return node.conflicts[0]
-        rank = max(node.classes)  # classified when the node's heuristic was computed
-        self.stats["conflicts"][CLASSES[rank]] += 1
-        weights = node.weights
-        chosen = [(weights.get((min(c.agents), max(c.agents)), 0), -i)
-                  for i, (c, r) in enumerate(zip(node.conflicts, node.classes)) if r == rank]  # fmt: skip
-        return node.conflicts[-max(chosen)[1]]
+        i = self.prioritiser.choose(node.conflicts, node.classes, node.weights)
+        self.stats["conflicts"][CLASSES[node.classes[i]]] += 1
+        return node.conflicts[i]
 
     def _heuristic(self, node: Node, parent: tuple[Node, tuple[int, ...]] | None = None) -> int:
         """A vertex cover of the conflict graph: CG covers the pairs joined by
@@ -419,7 +421,7 @@ class CBS(JointCosts):
                         for c in node.conflicts]  # fmt: skip
         edges = sorted({tuple(sorted(c.agents)) for c, rank in zip(node.conflicts, node.classes) if rank == 2})
         if self.heuristic == "cg":
-            return vertex_cover(edges)  # type: ignore[arg-type]
+            return vertex_cover(edges, self.caches.covers)  # type: ignore[arg-type]
         if self.heuristic == "none":
             return 0
         pairs = sorted({tuple(sorted(c.agents)) for c in node.conflicts})
@@ -429,5 +431,5 @@ class CBS(JointCosts):
         if max(weights.values(), default=0) >= UNSOLVABLE:
             return UNSOLVABLE  # a pair with no joint plan: nothing below this node solves
         if self.heuristic == "wdg":
-            return weighted_cover({pair: w for pair, w in weights.items() if w > 0})
+            return weighted_cover({pair: w for pair, w in weights.items() if w > 0}, self.caches.covers)
         return self._groups(node, pairs, weights)
