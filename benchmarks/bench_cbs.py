@@ -2,15 +2,15 @@
 
     python benchmarks/bench_cbs.py peer [--limit 30]      # ours vs pymapf, same process, same limit
     python benchmarks/bench_cbs.py success [--limit 120]  # through the harness: SR per row, both variants
-    python benchmarks/bench_cbs.py independence [--limit 120]  # default vs independence=true, 40-60 agents
+    python benchmarks/bench_cbs.py independence [--limit 120]  # one search vs independence detection, 40-60 agents
 
 ``peer`` runs random-32-32-20 random scenarios 1-5 with the first 10, 15, 20,
 25 and 30 agents; the ratio is pymapf time / our time on instances both solve.
 ``success`` runs the paper's protocol rows (random-32-32-20 10-60 agents,
 warehouse 8 and 16) in isolated, bounded child processes and stores them in
-``results/bench-cbs.db``. ``independence`` runs the default and
-``independence=true`` on the hardest random-32-32-20 rows the same way, per
-instance.
+``results/bench-cbs.db``. ``independence`` runs ``independence=false`` (one
+search over all agents) and ``independence=true`` (the default since cbs
+0.8.1) on the hardest random-32-32-20 rows the same way, per instance.
 """
 
 from __future__ import annotations
@@ -91,7 +91,7 @@ def success(dataset, limit: float, basic_limit: float) -> list[str]:  # type: ig
 def independence(dataset, limit: float) -> list[str]:  # type: ignore[no-untyped-def]
     limit_threads()
     solver = plugins.get_solver("cbs")
-    lines = ["| agents | scen | default s | independence s | largest group | SOC default / independence |",
+    lines = ["| agents | scen | one search s | independence s | largest group | SOC one search / independence |",
              "|---|---|---|---|---|---|"]  # fmt: skip
     totals = {False: 0, True: 0}
     with ResultStore("results/bench-cbs.db") as store:
@@ -109,7 +109,7 @@ def independence(dataset, limit: float) -> list[str]:  # type: ignore[no-untyped
                 lines.append(f"| {agents} | {scen} | {cells[0][0]} | {cells[1][0]} | {largest} | "
                              f"{cells[0][1]} / {cells[1][1]} |")  # fmt: skip
                 print(lines[-1], file=sys.stderr, flush=True)
-    lines.append(f"\nSolved within {limit:g} s: default {totals[False]}/15, independence {totals[True]}/15")
+    lines.append(f"\nSolved within {limit:g} s: one search {totals[False]}/15, independence {totals[True]}/15")
     return lines
 
 

@@ -22,10 +22,13 @@ from harness_cbs import ConflictBasedSearch
 from harness_cbs.joint import components
 from harness_cbs.search import CBS, CLASSES
 
-CONFIGS = {"wdg": {}, "groups": {"heuristic": "groups"}, "cg": {"heuristic": "cg"}, "no-heuristic": {"heuristic": "none"},
-           "no-corridor": {"corridor": False}, "no-rectangle": {"rectangle": False}, "no-disjoint": {"disjoint": False},
-           "independence": {"independence": True}, "independence-groups": {"independence": True, "heuristic": "groups"},
-           "cardinal-first": {"choice": "cardinal"}, "basic": {"variant": "basic"}}  # fmt: skip
+ONE = {"independence": False}  # one search over all agents
+CONFIGS = {"wdg": ONE, "groups": {**ONE, "heuristic": "groups"}, "cg": {**ONE, "heuristic": "cg"},
+           "no-heuristic": {**ONE, "heuristic": "none"}, "no-corridor": {**ONE, "corridor": False},
+           "no-rectangle": {**ONE, "rectangle": False}, "no-disjoint": {**ONE, "disjoint": False},
+           "cardinal-first": {**ONE, "choice": "cardinal"}, "default": {},
+           "independence-groups": {"heuristic": "groups"}, "independence-cardinal-first": {"choice": "cardinal"},
+           "basic": {"variant": "basic"}}  # fmt: skip
 configs = pytest.mark.parametrize("config", list(CONFIGS.values()), ids=list(CONFIGS))
 
 
@@ -340,13 +343,13 @@ def test_first_ten_agents_of_random_32_scenario_1(movingai) -> None:  # type: ig
 
 def test_statistics_ledger_and_central_flag(movingai) -> None:  # type: ignore[no-untyped-def]
     inst = movingai.scenario("random-32-32-20", "random", 1, 15)
-    output, ledger, stats = solve(inst)
-    assert output.status == "solved"
+    output, ledger, stats = solve(inst, **ONE)
+    assert output.status == "solved" and "id_largest_group" not in stats
     assert stats["hl_expanded"] >= 1 and stats["hl_generated"] >= stats["hl_expanded"]
     assert stats["ll_expansions"] > 0 and sum(stats["conflicts"].values()) == stats["hl_expanded"]
     assert {d.kind for d in ledger} == {"constraint"} and ledger.information_units > 0
     assert ConflictBasedSearch.central is True
-    grouped, grouped_ledger, grouped_stats = solve(inst, heuristic="groups")  # solves this one at the root
+    grouped, grouped_ledger, grouped_stats = solve(inst, **ONE, heuristic="groups")  # solves this one at the root
     assert sum_of_costs(grouped.paths, inst.goals) == sum_of_costs(output.paths, inst.goals)
     assert grouped_stats["group_searches"] >= 1 and grouped_stats["hl_expanded"] < stats["hl_expanded"]
     assert grouped_ledger.information_units > 0  # the groups' own searches are metered too
@@ -366,8 +369,8 @@ def test_independence_agrees_with_one_search_on_movingai(movingai) -> None:  # t
     replans = merges = 0
     for scen in (1, 2, 3):
         inst = movingai.scenario("random-32-32-20", "random", scen, 25)
-        whole, _, _ = solve(inst)
-        grouped, ledger, stats = solve(inst, independence=True)
+        whole, _, _ = solve(inst, **ONE)
+        grouped, ledger, stats = solve(inst)  # independence detection is the default
         assert whole.status == grouped.status == "solved"
         assert sum_of_costs(grouped.paths, inst.goals) == sum_of_costs(whole.paths, inst.goals)
         assert 1 <= stats["id_largest_group"] <= 25

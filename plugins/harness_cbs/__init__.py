@@ -3,7 +3,8 @@
 ``variant=improved`` (default) adds MDD-based conflict prioritisation (learnt
 per instance, ``choice.py``),
 bypassing, a conflict-avoidance table, the WDG (or CG, or groups) heuristic,
-disjoint splitting, and corridor and rectangle reasoning; ``variant=basic`` is
+disjoint splitting, corridor and rectangle reasoning, and independence
+detection (one CBS per group of agents whose plans meet); ``variant=basic`` is
 plain CBS as the paper describes it. Both handle target conflicts so that the result stays optimal
 under stay-at-target.
 """
@@ -20,7 +21,7 @@ from harness.search import DeadlineExceeded
 from .independence import Independence
 from .search import CBS, Caches, NodeLimit
 
-__version__ = "0.8.0"
+__version__ = "0.8.1"
 
 
 class ConflictBasedSearch(Solver):
@@ -42,7 +43,7 @@ class ConflictBasedSearch(Solver):
                             "splits lately raised their children's f most: cardinal, or semi-cardinal between agents "
                             "that cost nothing more together, ...) or 'cardinal' (cardinal first, then semi-cardinal)",
                             choices=("adaptive", "cardinal")),
-        "independence": Parameter(False, "independence detection (improved variant; Standley 2010): plan agents in groups, "
+        "independence": Parameter(True, "independence detection (improved variant; Standley 2010): plan agents in groups, "
                                   "merged only where their plans meet and cannot be replanned around each other at the "
                                   "same cost, one CBS per group"),
         "max_nodes": Parameter(300_000, "constraint-tree nodes generated before giving up (bounds memory; per group "

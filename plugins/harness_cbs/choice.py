@@ -6,8 +6,8 @@ extra cost is already in the heuristic. A semi-cardinal conflict between two
 agents that cost nothing more together pushes its cardinal side's child up
 instead. Which of the two raises f faster differs between instances
 (random-32-32-20, 60 agents: cardinal first solves scenario 2 in 27 s and on
-scenario 4 is 6 of 15 f-levels short at 120 s; free pairs first solves
-scenario 4 in 53 s and times out on scenario 2), so ``adaptive`` learns it as
+scenario 4 is still 6 f-levels short of the optimum at 72 s; free pairs first
+solves scenario 4 in 53 s and times out on scenario 2), so ``adaptive`` learns it as
 the search goes: it splits on the category whose splits have lately raised
 their children's f most, and every ``EXPLORE``-th choice among several
 categories on the runner-up, so that its estimate stays current. The choice
