@@ -21,7 +21,7 @@ from harness.model import Cell
 from harness.search.conflicts import Conflict, detect, rest_time
 from harness.search.timeline import Row, flat_row
 
-from .search import CBS, CLASSES, Constraint
+from .search import CBS, Constraint, search_stats
 
 REPLAN_NODES = 2000  # constraint-tree nodes a group may spend on finding a plan around another group
 
@@ -36,8 +36,7 @@ class Independence:
         self.instance, self.make, self.stats = instance, make, stats
         self.plans: dict[int, list[Cell]] = {}
         self.group_of: dict[int, Group] = {}
-        stats.update(hl_expanded=0, hl_generated=0, ll_calls=0, bypasses=0, conflicts=dict.fromkeys(CLASSES[::-1], 0),
-                     id_merges=0, id_replans=0, id_largest_group=1)  # fmt: skip
+        stats.update(search_stats(), id_merges=0, id_replans=0, id_largest_group=1)
 
     def solve(self) -> list[list[Cell]] | None:
         agents = range(self.instance.agents)

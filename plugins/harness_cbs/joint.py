@@ -17,6 +17,7 @@ from harness.model import Cell
 from harness.search.conflicts import detect, rest_time
 from harness.search.timeline import Timeline
 
+from .choice import Prioritiser
 from .cover import weighted_cover
 
 if TYPE_CHECKING:
@@ -42,7 +43,7 @@ class JointCosts:
     corridors: bool
     rectangles: bool
     disjoint: bool
-    prioritiser: Any
+    prioritiser: Prioritiser
 
     def _groups(self, node: Node, pairs: list[tuple[int, int]], weights: dict[tuple[int, int], int]) -> int:
         """The ``groups`` heuristic: per group of conflicting agents, the larger

@@ -46,6 +46,11 @@ CLASSES = ("non-cardinal", "semi-cardinal", "cardinal")
 
 
 
+def search_stats() -> dict[str, Any]:
+    """The counters every search starts from (independence detection adds its groups' into one set)."""
+    return dict(hl_expanded=0, hl_generated=0, ll_calls=0, bypasses=0, conflicts=dict.fromkeys(CLASSES[::-1], 0))
+
+
 class NodeLimit(Exception):
     """The constraint tree outgrew its bound."""
 
@@ -103,8 +108,7 @@ class CBS(JointCosts):
         self.external: list[Row] = []  # rows of agents outside this search, avoided softly
         self.cap: int | None = None  # stop once no solution can cost this or less
         self.prioritiser = Prioritiser(adaptive)
-        stats.update(hl_expanded=0, hl_generated=0, ll_calls=0, bypasses=0,
-                     conflicts=dict.fromkeys(CLASSES[::-1], 0))  # fmt: skip
+        stats.update(search_stats())
 
     def solve(self) -> list[list[Cell]] | None:
         grid = self.instance.grid
