@@ -70,7 +70,7 @@ def peer(dataset, limit: float) -> list[str]:  # type: ignore[no-untyped-def]
 
 def success(dataset, limit: float, basic_limit: float) -> list[str]:  # type: ignore[no-untyped-def]
     limit_threads()
-    solver = plugins.get_solver("cbs")
+    solver = plugins.SOLVERS.get("cbs")
     lines = ["| map | agents | paper SR % | improved SR % (median s) | basic SR % (median s) |", "|---|---|---|---|---|"]
     with ResultStore("results/bench-cbs.db") as store:
         for (map_name, agents), paper in PAPER_SR.items():
@@ -90,7 +90,7 @@ def success(dataset, limit: float, basic_limit: float) -> list[str]:  # type: ig
 
 def independence(dataset, limit: float) -> list[str]:  # type: ignore[no-untyped-def]
     limit_threads()
-    solver = plugins.get_solver("cbs")
+    solver = plugins.SOLVERS.get("cbs")
     lines = ["| agents | scen | one search s | independence s | largest group | SOC one search / independence |",
              "|---|---|---|---|---|---|"]  # fmt: skip
     totals = {False: 0, True: 0}
@@ -119,7 +119,7 @@ def main() -> None:
     parser.add_argument("--limit", type=float)
     parser.add_argument("--basic-limit", type=float, default=30.0)
     args = parser.parse_args()
-    dataset = plugins.get_dataset("movingai")(notify=lambda line: print(line, file=sys.stderr))
+    dataset = plugins.DATASETS.get("movingai")(notify=lambda line: print(line, file=sys.stderr))
     if args.part == "peer":
         print("\n".join(peer(dataset, args.limit or 30.0)))
     elif args.part == "independence":

@@ -211,7 +211,7 @@ def main() -> None:
     parser.add_argument("--quick", action="store_true", help="fewer repeats and instances")
     args = parser.parse_args()
     repeats = 3 if args.quick else 7
-    dataset = plugins.get_dataset("movingai")(notify=lambda line: print(line, file=sys.stderr))
+    dataset = plugins.DATASETS.get("movingai")(notify=lambda line: print(line, file=sys.stderr))
     random.seed(0)
     out = [f"Machine: {machine()}", f"Date: {time.strftime('%Y-%m-%d')}"]
     out += bench_parsing(dataset, repeats)

@@ -48,8 +48,8 @@ def main() -> None:
     parser.add_argument("--out", default="results/bench-icmapf.db")
     args = parser.parse_args()
     limit_threads()
-    dataset = plugins.get_dataset("movingai")(notify=lambda line: print(line, file=sys.stderr))
-    solver = plugins.get_solver("icmapf")
+    dataset = plugins.DATASETS.get("movingai")(notify=lambda line: print(line, file=sys.stderr))
+    solver = plugins.SOLVERS.get("icmapf")
     numbers = parse_list("--scens", args.scens)
     wanted = set(parse_list("--agents", args.agents)) if args.agents else None
     lines = ["| map | agents | SR % (paper) | MS (paper) | IU (paper) | runtime s: median / p90 / max | target misses |",

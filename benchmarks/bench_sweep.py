@@ -44,8 +44,8 @@ time_limit = 120
 
 
 def overhead(runs: int) -> list[str]:
-    lab = plugins.get_dataset("builtin")()
-    solver = plugins.get_solver("pp")
+    lab = plugins.DATASETS.get("builtin")()
+    solver = plugins.SOLVERS.get("pp")
     params = solver().params
     instance = lab.generated("maze-8-8", 8, 1)
     preload([solver.__module__])  # what run_all and sweeps do before their first run

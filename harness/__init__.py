@@ -5,6 +5,7 @@ from __future__ import annotations
 
 from .hookspecs import hookimpl
 from .interfaces import (
+    Better,
     Dataset,
     ExecutionReport,
     Executor,
@@ -15,6 +16,7 @@ from .interfaces import (
     SolveContext,
     Solver,
     SolverOutput,
+    Statistic,
 )
 from .ledger import Disclosure, InformationLedger
 from .model import Cell, GridMap, Instance, Provenance
@@ -22,6 +24,7 @@ from .model import Cell, GridMap, Instance, Provenance
 __version__ = "0.1.0"
 
 __all__ = [
+    "Better",
     "Cell",
     "Dataset",
     "Disclosure",
@@ -38,5 +41,6 @@ __all__ = [
     "SolveContext",
     "Solver",
     "SolverOutput",
+    "Statistic",
     "hookimpl",
 ]

@@ -20,7 +20,7 @@ def measure(instance: Instance, result: RunResult) -> dict[str, Any]:
     """Every registered meter's figures for one run, merged."""
     ledger = result.ledger or InformationLedger(instance.agents)
     figures: dict[str, Any] = {}
-    for meter_cls in plugins.meters().values():
+    for meter_cls in plugins.METERS.all().values():
         if plugins.missing_requirements(meter_cls):
             continue
         figures.update(meter_cls().measure(instance, result.paths, ledger))

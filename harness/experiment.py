@@ -193,7 +193,7 @@ class _Where:
 def jobs(experiment: Experiment, notify: Callable[[str], None] = lambda line: None) -> list[Job]:
     """Every run of the experiment, solvers' parameters and instances checked up front."""
     try:
-        source: Dataset = plugins.get_dataset(experiment.dataset)(notify=notify)
+        source: Dataset = plugins.DATASETS.get(experiment.dataset)(notify=notify)
     except HarnessError as error:
         raise HarnessError(f"{experiment.path}: dataset: {error}") from None
     chosen: list[Instance] = []
@@ -206,7 +206,7 @@ def jobs(experiment: Experiment, notify: Callable[[str], None] = lambda line: No
     result: list[Job] = []
     for i, entry in enumerate(experiment.solvers):
         try:
-            solver_cls = plugins.get_solver(entry.solver)
+            solver_cls = plugins.SOLVERS.get(entry.solver)
             params = solver_cls(**entry.params).params
         except HarnessError as error:
             raise HarnessError(f"{experiment.path}: solvers[{i}]: {error}") from None

@@ -11,6 +11,7 @@ from __future__ import annotations
 import time
 from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
+from enum import Enum
 from typing import Any, ClassVar, Literal, Sequence
 
 from .errors import HarnessError
@@ -20,11 +21,30 @@ from .model import Cell, GridMap, Instance, Path, Provenance
 
 @dataclass(frozen=True)
 class Parameter:
-    """A solver parameter: its default (whose type converts ``--param`` strings) and why it exists."""
+    """A solver parameter: its default (whose type converts ``--param`` strings),
+    why it exists, and the values it accepts (``choices``, or the inclusive
+    ``minimum``/``maximum`` of a number). Checked when the solver is built,
+    before any run starts."""
 
     default: Any
     help: str
     choices: tuple[Any, ...] | None = None
+    minimum: float | None = None
+    maximum: float | None = None
+
+    @property
+    def type_name(self) -> str:
+        return type(self.default).__name__
+
+    def describe(self) -> str:
+        """The accepted values in words: ``one of a, b`` or ``0 to 10``."""
+        if self.choices is not None:
+            return "one of " + ", ".join(str(c) for c in self.choices)
+        if self.minimum is not None or self.maximum is not None:
+            low = "-inf" if self.minimum is None else f"{self.minimum:g}"
+            high = "inf" if self.maximum is None else f"{self.maximum:g}"
+            return f"{low} to {high}"
+        return "any " + self.type_name
 
     def convert(self, name: str, raw: Any) -> Any:
         if not isinstance(raw, str):
@@ -49,7 +69,46 @@ class Parameter:
         if self.choices is not None and value not in self.choices:
             options = ", ".join(str(c) for c in self.choices)
             raise HarnessError(f"--param {name}={raw}: expected one of {options}")
+        if (self.minimum is not None and value < self.minimum) or (self.maximum is not None and value > self.maximum):
+            raise HarnessError(f"--param {name}={raw}: expected {self.describe()}")
         return value
+
+
+class Better(Enum):
+    """Which way a figure improves: tables bold the best value in a row by it."""
+
+    HIGHER = "higher"
+    LOWER = "lower"
+
+
+@dataclass(frozen=True)
+class Statistic:
+    """A number (or a breakdown of numbers by key) a plugin reports for each run.
+
+    Solvers declare their ``statistics`` (put into ``context.stats``) and
+    meters their ``figures`` (returned by ``measure``). The results frame gets
+    one column per declaration (``stat.NAME`` for solver statistics, ``NAME``
+    for meter figures); a ``breakdown`` (a dict from key to number) gets one
+    column per key, ``PREFIX.KEY``, and ``order`` is the order figures show its
+    keys in (keys not listed follow, sorted). ``label`` is the short heading
+    tables and plots use (``--metrics LABEL``).
+    """
+
+    name: str
+    help: str
+    label: str | None = None
+    better: Better = Better.LOWER
+    breakdown: bool = False
+    prefix: str | None = None
+    order: tuple[str, ...] = ()
+
+    @property
+    def heading(self) -> str:
+        return self.label or self.name
+
+    @property
+    def column_prefix(self) -> str:
+        return self.prefix or self.name
 
 
 class Plugin(ABC):
@@ -106,6 +165,9 @@ class Solver(Plugin):
     #: True for methods planning with every agent's state (CBS, PP): tables may
     #: show them as "full information" while still reporting the measured IU.
     central: ClassVar[bool] = False
+    #: What the solver puts into ``context.stats``; ``harness plugins NAME``
+    #: lists them and the results frame flattens them into ``stat.*`` columns.
+    statistics: ClassVar[tuple[Statistic, ...]] = ()
 
     def __init__(self, **params: Any) -> None:
         unknown = sorted(set(params) - set(self.parameters))
@@ -128,7 +190,13 @@ class Solver(Plugin):
 
 
 class Meter(Plugin):
-    """Turns a run's ledger and trajectories into numbers."""
+    """Turns a run's ledger and trajectories into numbers.
+
+    ``figures`` declares every key ``measure`` returns: the store keeps them,
+    the results frame gives each a column and tables and plots can show them.
+    """
+
+    figures: ClassVar[tuple[Statistic, ...]] = ()
 
     @abstractmethod
     def measure(self, instance: Instance, paths: Sequence[Path] | None, ledger: InformationLedger) -> dict[str, Any]:

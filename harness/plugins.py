@@ -13,7 +13,7 @@ import importlib.util
 import os
 from dataclasses import dataclass, field
 from importlib.metadata import entry_points
-from typing import Any, TypeVar
+from typing import Any, Callable, Generic, TypeVar
 
 import pluggy
 
@@ -94,79 +94,85 @@ def unregister_plugin(name: str) -> None:
     _records.pop(name, None)
 
 
-def _collect(hook_name: str, base: type[P]) -> dict[str, tuple[type[P], str]]:
-    load()
-    found: dict[str, tuple[type[P], str]] = {}
-    caller = getattr(pm.hook, hook_name)
-    for impl in caller.get_hookimpls():
+class Kind(Generic[P]):
+    """One plugin kind: its name, the hook that registers it and its base class.
 
-        def register(cls: type[P], _owner: str = impl.plugin_name) -> None:
-            if not (isinstance(cls, type) and issubclass(cls, base)):
-                raise HarnessError(f"plugin {_owner}: {cls!r} is not a subclass of harness.{base.__name__}")
+    ``KINDS`` lists every kind; ``harness plugins``, ``get`` and ``all`` read
+    it, so a new kind is one ``Kind`` here (and its hook in ``hookspecs``).
+    """
+
+    def __init__(self, name: str, hook: str, base: type[P]) -> None:
+        self.name, self.hook, self.base = name, hook, base
+
+    def registered(self) -> dict[str, tuple[type[P], str]]:
+        """Every registered class by name, with the plugin that registered it."""
+        load()
+        found: dict[str, tuple[type[P], str]] = {}
+        for impl in getattr(pm.hook, self.hook).get_hookimpls():
+            impl.function(register=self._register_into(found, impl.plugin_name))
+        return found
+
+    def _register_into(self, found: dict[str, tuple[type[P], str]], owner: str) -> Callable[[type[P]], None]:
+        def register(cls: type[P]) -> None:
+            if not (isinstance(cls, type) and issubclass(cls, self.base)):
+                raise HarnessError(f"plugin {owner}: {cls!r} is not a subclass of harness.{self.base.__name__}")
             name = getattr(cls, "name", None)
             if not isinstance(name, str) or not name:
-                raise HarnessError(f"plugin {_owner}: {cls.__qualname__} has no name attribute")
+                raise HarnessError(f"plugin {owner}: {cls.__qualname__} has no name attribute")
             if name in found:
                 other = found[name][0]
                 raise HarnessError(
-                    f"{base.__name__.lower()} name {name!r} is registered twice: "
+                    f"{self.name} name {name!r} is registered twice: "
                     f"{other.__module__}.{other.__qualname__} and {cls.__module__}.{cls.__qualname__}"
                 )
-            found[name] = (cls, _owner)
+            found[name] = (cls, owner)
 
-        impl.function(register=register)
-    return found
+        return register
+
+    def all(self) -> dict[str, type[P]]:
+        """Every registered class by name (available or not)."""
+        return {name: cls for name, (cls, _) in self.registered().items()}
+
+    def available(self) -> dict[str, type[P]]:
+        """The registered classes whose optional requirements are installed."""
+        return {name: cls for name, cls in self.all().items() if not missing_requirements(cls)}
+
+    def get(self, name: str) -> type[P]:
+        """The class called ``name``; one clear error if unknown or unavailable."""
+        table = self.all()
+        cls = table.get(name)
+        if cls is None:
+            available = ", ".join(sorted(table)) or "none"
+            raise HarnessError(f"unknown {self.name} {name!r} (available: {available})")
+        missing = missing_requirements(cls)
+        if missing:
+            raise PluginUnavailable(
+                f"{self.name} {name} is unavailable: needs {', '.join(missing)}, which is not installed"
+            )
+        return cls
 
 
-def solvers() -> dict[str, type[Solver]]:
-    return {name: cls for name, (cls, _) in _collect("register_solvers", Solver).items()}
-
-
-def meters() -> dict[str, type[Meter]]:
-    return {name: cls for name, (cls, _) in _collect("register_meters", Meter).items()}
-
-
-def executors() -> dict[str, type[Executor]]:
-    return {name: cls for name, (cls, _) in _collect("register_executors", Executor).items()}
-
-
-def datasets() -> dict[str, type[Dataset]]:
-    return {name: cls for name, (cls, _) in _collect("register_datasets", Dataset).items()}
-
-
-def planners() -> dict[str, type[Planner]]:
-    return {name: cls for name, (cls, _) in _collect("register_planners", Planner).items()}
+SOLVERS = Kind("solver", "register_solvers", Solver)
+METERS = Kind("meter", "register_meters", Meter)
+EXECUTORS = Kind("executor", "register_executors", Executor)
+DATASETS = Kind("dataset", "register_datasets", Dataset)
+PLANNERS = Kind("planner", "register_planners", Planner)
+KINDS: tuple[Kind[Any], ...] = (SOLVERS, METERS, EXECUTORS, DATASETS, PLANNERS)
 
 
 def missing_requirements(cls: type[Plugin]) -> list[str]:
+    """The optional modules ``cls.requires`` names that are not installed."""
     return [module for module in cls.requires if importlib.util.find_spec(module) is None]
 
 
-def _pick(kind: str, table: dict[str, type[P]], name: str) -> type[P]:
-    cls = table.get(name)
-    if cls is None:
-        available = ", ".join(sorted(table)) or "none"
-        raise HarnessError(f"unknown {kind} {name!r} (available: {available})")
-    missing = missing_requirements(cls)
-    if missing:
-        raise PluginUnavailable(f"{kind} {name} is unavailable: needs {', '.join(missing)}, which is not installed")
-    return cls
-
-
-def get_solver(name: str) -> type[Solver]:
-    return _pick("solver", solvers(), name)
-
-
-def get_dataset(name: str) -> type[Dataset]:
-    return _pick("dataset", datasets(), name)
-
-
-def get_executor(name: str) -> type[Executor]:
-    return _pick("executor", executors(), name)
-
-
-def get_planner(name: str) -> type[Planner]:
-    return _pick("planner", planners(), name)
+def find(name: str) -> tuple[Kind[Any], type[Plugin]]:
+    """The plugin class called ``name`` in any kind (``harness plugins NAME``)."""
+    for kind in KINDS:
+        cls = kind.all().get(name)
+        if cls is not None:
+            return kind, cls
+    known = sorted({n for kind in KINDS for n in kind.all()})
+    raise HarnessError(f"no plugin class called {name!r} (known: {', '.join(known)})")
 
 
 def add_commands(cli: Any) -> None:
@@ -178,17 +184,10 @@ def records() -> list[PluginRecord]:
     """What is loaded, for ``harness plugins``: one record per plugin."""
     load()
     provided: dict[str, list[str]] = {}
-    kinds: list[tuple[str, str, type[Plugin]]] = [
-        ("solver", "register_solvers", Solver),
-        ("meter", "register_meters", Meter),
-        ("executor", "register_executors", Executor),
-        ("dataset", "register_datasets", Dataset),
-        ("planner", "register_planners", Planner),
-    ]
-    for kind, hook, base in kinds:
-        for name, (cls, owner) in _collect(hook, base).items():
+    for kind in KINDS:
+        for name, (cls, owner) in kind.registered().items():
             missing = missing_requirements(cls)
-            label = f"{kind} {name}" + (f" (unavailable: needs {', '.join(missing)})" if missing else "")
+            label = f"{kind.name} {name}" + (f" (unavailable: needs {', '.join(missing)})" if missing else "")
             provided.setdefault(owner, []).append(label)
     result = []
     for name, record in sorted(_records.items()):
@@ -199,4 +198,3 @@ def records() -> list[PluginRecord]:
         record.provides = provided.get(name, [])
         result.append(record)
     return result
-

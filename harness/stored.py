@@ -39,7 +39,7 @@ def rebuild(row: sqlite3.Row, datasets: dict[str, Dataset] | None = None) -> Ins
     plugin; ``datasets`` keeps one per name across many runs)."""
     datasets = {} if datasets is None else datasets
     if row["dataset"] not in datasets:
-        datasets[row["dataset"]] = plugins.get_dataset(row["dataset"])()
+        datasets[row["dataset"]] = plugins.DATASETS.get(row["dataset"])()
     dataset = datasets[row["dataset"]]
     if row["scen"] is not None:
         return dataset.scenario(row["map"], row["scen_type"], row["scen"], row["agents"])

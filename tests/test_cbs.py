@@ -11,7 +11,7 @@ import time
 import numpy as np
 import pymapf
 import pytest
-from helpers import grid, instance
+from harness.testing import grid, instance
 
 from harness import InformationLedger, SolveContext, plugins
 from harness.model import GridMap, sum_of_costs
@@ -362,7 +362,7 @@ def test_node_limit_is_reported_as_timeout(movingai) -> None:  # type: ignore[no
 
 
 def test_registered_through_its_entry_point() -> None:
-    assert plugins.get_solver("cbs") is ConflictBasedSearch
+    assert plugins.SOLVERS.get("cbs") is ConflictBasedSearch
 
 
 def test_independence_agrees_with_one_search_on_movingai(movingai) -> None:  # type: ignore[no-untyped-def]

@@ -118,7 +118,7 @@ def test_generated_instances_are_reproducible_distinct_and_connected(movingai) -
 
 
 def test_builtin_dataset_needs_no_download() -> None:
-    builtin = plugins.get_dataset("builtin")()
+    builtin = plugins.DATASETS.get("builtin")()
     assert "lab-6x6" in builtin.maps()
     lab = builtin.load_map("lab-6x6")
     assert (lab.height, lab.width, lab.free_cells) == (6, 6, 36)
@@ -130,7 +130,7 @@ def test_builtin_dataset_needs_no_download() -> None:
 
 
 def test_fetch_from_a_directory_records_checksums(data_dir: Path, mirror: Path) -> None:
-    dataset = plugins.get_dataset("movingai")(notify=lambda line: None)
+    dataset = plugins.DATASETS.get("movingai")(notify=lambda line: None)
     summary = dataset.fetch(str(mirror))
     assert summary.startswith("movingai: 6 maps, 25 scenario files")
     record = json.loads((data_dir / "movingai" / "fetched.json").read_text())
@@ -141,7 +141,7 @@ def test_fetch_from_a_directory_records_checksums(data_dir: Path, mirror: Path) 
 
 
 def test_fetch_from_a_file_url(data_dir: Path, mirror: Path) -> None:
-    dataset = plugins.get_dataset("movingai")(notify=lambda line: None)
+    dataset = plugins.DATASETS.get("movingai")(notify=lambda line: None)
     dataset.fetch(mirror.as_uri())
     assert dataset.load_map("empty-16-16").free_cells == 256
 
@@ -164,7 +164,7 @@ def _zip(members: dict[str, bytes]) -> bytes:
 
 def test_path_escaping_archive_is_refused_and_nothing_escapes(tmp_path: Path, data_dir: Path, mirror: Path) -> None:
     source = _source_with(tmp_path, mirror, _zip({"scen-random/ok.scen": b"version 1\n", "../../evil.txt": b"x"}))
-    dataset = plugins.get_dataset("movingai")(notify=lambda line: None)
+    dataset = plugins.DATASETS.get("movingai")(notify=lambda line: None)
     with pytest.raises(HarnessError, match=r"mapf-scen-random\.zip.*: member '\.\./\.\./evil\.txt' would escape"):
         dataset.fetch(str(source))
     assert not list(tmp_path.rglob("evil.txt"))
@@ -178,13 +178,13 @@ def test_absolute_member_is_refused(tmp_path: Path) -> None:
 
 
 def test_corrupted_archive_is_refused_and_keeps_the_old_data(tmp_path: Path, data_dir: Path, mirror: Path) -> None:
-    dataset = plugins.get_dataset("movingai")(notify=lambda line: None)
+    dataset = plugins.DATASETS.get("movingai")(notify=lambda line: None)
     dataset.fetch(str(mirror))
     good = np.array(dataset.load_map("den312d").free)
     source = _source_with(tmp_path, mirror, (mirror / "mapf-scen-random.zip").read_bytes()[:5000])
     with pytest.raises(HarnessError, match=r"mapf-scen-random\.zip.*: corrupted archive"):
         dataset.fetch(str(source))
-    again = plugins.get_dataset("movingai")(notify=lambda line: None)
+    again = plugins.DATASETS.get("movingai")(notify=lambda line: None)
     assert np.array_equal(again.load_map("den312d").free, good)
     assert again.scenarios("random-32-32-20", "random") == [1, 2, 3, 4, 5]
 
@@ -192,13 +192,13 @@ def test_corrupted_archive_is_refused_and_keeps_the_old_data(tmp_path: Path, dat
 def test_checksum_mismatch_is_refused(tmp_path: Path, data_dir: Path, mirror: Path) -> None:
     source = _source_with(tmp_path, mirror, (mirror / "mapf-scen-random.zip").read_bytes())
     (source / "SHA256SUMS").write_text("0" * 64 + "  mapf-scen-random.zip\n")
-    dataset = plugins.get_dataset("movingai")(notify=lambda line: None)
+    dataset = plugins.DATASETS.get("movingai")(notify=lambda line: None)
     with pytest.raises(HarnessError, match="checksum mismatch"):
         dataset.fetch(str(source))
 
 
 def test_missing_required_archive(tmp_path: Path, data_dir: Path) -> None:
     (tmp_path / "empty").mkdir()
-    dataset = plugins.get_dataset("movingai")(notify=lambda line: None)
+    dataset = plugins.DATASETS.get("movingai")(notify=lambda line: None)
     with pytest.raises(HarnessError, match=r"mapf-map\.zip: not found at the source"):
         dataset.fetch(str(tmp_path / "empty"))

@@ -8,7 +8,7 @@ import json
 from pathlib import Path
 
 import pytest
-from helpers import run_into
+from harness.testing.fixtures import run_into
 from test_cli import harness, user_error
 
 from harness.formats import read_tracker_plan, read_visualizer, tracker_plan

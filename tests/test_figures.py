@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 from PIL import Image
-from helpers import run_into
+from harness.testing.fixtures import run_into
 from test_cli import harness, user_error
 
 from harness.model import position

@@ -7,7 +7,7 @@ import random
 import time
 
 import pytest
-from helpers import grid, instance
+from harness.testing import grid, instance
 
 from harness import InformationLedger, SolveContext, plugins
 from harness.validate import validate
@@ -148,7 +148,7 @@ def test_information_boundary(monkeypatch: pytest.MonkeyPatch) -> None:
         original(self, view, Spy())
 
     monkeypatch.setattr(agent_module.Agent, "__init__", spying_init)
-    dataset = plugins.get_dataset("builtin")()
+    dataset = plugins.DATASETS.get("builtin")()
     inst = dataset.generated("maze-8-8", 8, 3)
     output, ledger, stats = solve(inst)
     assert output.status == "solved" and ledger.information_units > 0
@@ -186,5 +186,5 @@ def test_detection_agrees_with_the_core_validator() -> None:
 
 
 def test_registered_with_its_planner() -> None:
-    assert plugins.get_solver("icmapf") is ICMAPF
-    assert plugins.get_planner("st-astar").name == "st-astar"
+    assert plugins.SOLVERS.get("icmapf") is ICMAPF
+    assert plugins.PLANNERS.get("st-astar").name == "st-astar"

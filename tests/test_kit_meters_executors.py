@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import pytest
-from helpers import grid, instance
+from harness.testing import grid, instance
 
 from harness import InformationLedger, Instance, SolveContext, Solver, SolverOutput
 from harness.testing import ConformanceError, executor_checks, solver_checks

@@ -1,6 +1,6 @@
 from __future__ import annotations
 
-from helpers import grid, instance
+from harness.testing import grid, instance
 
 from harness.model import arrival_time, costs, makespan, sum_of_costs
 from harness.validate import validate

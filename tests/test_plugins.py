@@ -38,7 +38,7 @@ def registered():  # type: ignore[no-untyped-def]
 
 def test_register_solvers(registered, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
     registered(misbehaving, "misbehaving")
-    assert plugins.get_solver("chaos") is misbehaving.Chaos
+    assert plugins.SOLVERS.get("chaos") is misbehaving.Chaos
     result = CliRunner().invoke(build(), ["run", "--solver", "chaos", "--dataset", "builtin", "--agents", "5",
                                           "--out", str(tmp_path / "r.db"), "--json"])  # fmt: skip
     assert json.loads(result.stdout)["status"] == "solved"
@@ -53,7 +53,7 @@ class CountingMeter(Meter):
 
 def test_register_meters(registered, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
     registered(SimpleNamespace(register_meters=hookimpl(lambda register: register(CountingMeter))), "moves")
-    assert set(plugins.meters()) == {"ledger", "moves"}
+    assert set(plugins.METERS.all()) == {"ledger", "moves"}
     result = CliRunner().invoke(build(), ["run", "--solver", "pp", "--dataset", "builtin", "--map", "corridor-9x3",
                                           "--agents", "2", "--out", str(tmp_path / "r.db")])  # fmt: skip
     assert result.exit_code == 0
@@ -66,10 +66,10 @@ def test_register_meters(registered, tmp_path: Path) -> None:  # type: ignore[no
 
 
 def test_register_executors() -> None:
-    executor = plugins.get_executor("dry-run")
+    executor = plugins.EXECUTORS.get("dry-run")
     assert executor.name == "dry-run"
     with pytest.raises(HarnessError, match=r"unknown executor 'robots' \(available: dry-run\)"):
-        plugins.get_executor("robots")
+        plugins.EXECUTORS.get("robots")
 
 
 class TinyDataset(Dataset):
@@ -81,7 +81,7 @@ class TinyDataset(Dataset):
         return ["strip"]
 
     def load_map(self, name):  # type: ignore[no-untyped-def]
-        from helpers import grid
+        from harness.testing import grid
 
         if name != "strip":
             raise HarnessError(f"unknown map {name!r}")
@@ -113,12 +113,12 @@ def test_register_planners(registered) -> None:  # type: ignore[no-untyped-def]
 
         def plan(self, grid, request, deadline):  # type: ignore[no-untyped-def]
             calls.append(request)
-            return plugins.get_planner("st-astar")().plan(grid, request, deadline)
+            return plugins.PLANNERS.get("st-astar")().plan(grid, request, deadline)
 
     registered(SimpleNamespace(register_planners=hookimpl(lambda register: register(Recording))), "recording")
-    assert set(plugins.planners()) == {"st-astar", "recording"}
+    assert set(plugins.PLANNERS.all()) == {"st-astar", "recording"}
     from harness import InformationLedger, SolveContext
-    from helpers import grid, instance
+    from harness.testing import grid, instance
 
     inst = instance(grid("....."), [(0, 0)], [(0, 4)])
     output = ICMAPF(planner="recording").solve(inst, SolveContext(1e18, 5, 0, InformationLedger(1)))
@@ -145,11 +145,11 @@ def test_duplicate_and_missing_names_are_refused(registered) -> None:  # type: i
     registered(SimpleNamespace(register_solvers=hookimpl(lambda register: register(Impostor))), "impostor")
     with pytest.raises(HarnessError, match=r"solver name 'chaos' is registered twice: misbehaving.Chaos and "
                                            r"test_plugins.test_duplicate_and_missing_names_are_refused.<locals>.Impostor"):
-        plugins.solvers()
+        plugins.SOLVERS.all()
     plugins.unregister_plugin("impostor")
     registered(SimpleNamespace(register_solvers=hookimpl(lambda register: register(misbehaving.Nameless))), "anon")
     with pytest.raises(HarnessError, match="plugin anon: Nameless has no name attribute"):
-        plugins.solvers()
+        plugins.SOLVERS.all()
 
 
 def test_a_misspelt_hook_fails_loudly() -> None:
@@ -167,8 +167,8 @@ def test_missing_optional_dependency_makes_a_solver_unavailable(registered) -> N
 
     registered(SimpleNamespace(register_solvers=hookimpl(lambda register: register(NeedsTorch))), "learned")
     with pytest.raises(HarnessError, match="solver learned is unavailable: needs surely_not_installed_torch"):
-        plugins.get_solver("learned")
-    assert plugins.get_solver("pp").name == "pp"  # everything else keeps working
+        plugins.SOLVERS.get("learned")
+    assert plugins.SOLVERS.get("pp").name == "pp"  # everything else keeps working
 
 
 # --- external plugins through entry points, in a subprocess ---------------------

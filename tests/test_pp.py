@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import pytest
-from helpers import grid, instance
+from harness.testing import grid, instance
 
 from harness import InformationLedger, SolveContext, plugins
 from harness.validate import validate
@@ -65,4 +65,4 @@ def test_first_ten_agents_of_random_32_scenario_1(movingai) -> None:  # type: ig
 
 
 def test_registered_through_its_entry_point() -> None:
-    assert plugins.get_solver("pp") is PrioritizedPlanning
+    assert plugins.SOLVERS.get("pp") is PrioritizedPlanning

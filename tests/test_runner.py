@@ -15,7 +15,7 @@ from harness.store import ResultStore
 
 @pytest.fixture(scope="module")
 def lab():  # type: ignore[no-untyped-def]
-    return plugins.get_dataset("builtin")()
+    return plugins.DATASETS.get("builtin")()
 
 
 def test_crash_is_an_error_with_its_message(lab) -> None:  # type: ignore[no-untyped-def]

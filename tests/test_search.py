@@ -7,7 +7,7 @@ from collections import deque
 
 import numpy as np
 import pytest
-from helpers import grid
+from harness.testing import grid
 
 from harness.model import GridMap
 from harness.search import ReservationTable, astar, distance_map, mdd, space_time_astar

@@ -8,7 +8,7 @@ import sys
 from pathlib import Path
 
 import pytest
-from helpers import kill_after_finished
+from harness.testing.fixtures import kill_after_finished
 
 from harness import plugins
 from harness.campaign import run_all
@@ -19,12 +19,12 @@ from harness.validate import validate
 
 @pytest.fixture
 def lab():  # type: ignore[no-untyped-def]
-    return plugins.get_dataset("builtin")()
+    return plugins.DATASETS.get("builtin")()
 
 
 def test_a_run_round_trips_with_its_solution_and_ledger(lab, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
     inst = lab.generated("maze-8-8", 4, 2)
-    pp = plugins.get_solver("pp")
+    pp = plugins.SOLVERS.get("pp")
     with ResultStore(tmp_path / "r.db") as store:
         ((row, reused),) = run_all(pp, {"restarts": 5}, [inst], store, time_limit=10, memory_limit_mb=None)
     assert not reused and row["status"] == "solved"
@@ -38,7 +38,7 @@ def test_a_run_round_trips_with_its_solution_and_ledger(lab, tmp_path: Path) -> 
 
 def test_rerun_skips_and_force_reruns(lab, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
     chosen = [lab.generated("lab-6x6", n, 0) for n in (2, 3)]
-    pp = plugins.get_solver("pp")
+    pp = plugins.SOLVERS.get("pp")
     with ResultStore(tmp_path / "r.db") as store:
         first = run_all(pp, {}, chosen, store, 10, None)
         second = run_all(pp, {}, chosen, store, 10, None)

@@ -12,7 +12,7 @@ import time
 from pathlib import Path
 
 import pytest
-from helpers import kill_after_finished
+from harness.testing.fixtures import kill_after_finished
 from test_cli import harness, user_error
 
 from harness.errors import HarnessError

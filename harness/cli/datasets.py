@@ -22,7 +22,7 @@ def list_datasets() -> None:
     out = Table()
     for heading in ("dataset", "description"):
         out.add_column(heading)
-    for name, cls in sorted(plugins.datasets().items()):
+    for name, cls in sorted(plugins.DATASETS.all().items()):
         out.add_row(name, cls().description)
     Console().print(out)
 
@@ -31,7 +31,7 @@ def list_datasets() -> None:
 @click.argument("name")
 def info(name: str) -> None:
     """What NAME holds and where it lives, as JSON."""
-    click.echo(json.dumps(plugins.get_dataset(name)().info(), indent=2))
+    click.echo(json.dumps(plugins.DATASETS.get(name)().info(), indent=2))
 
 
 @command.command("fetch")
@@ -39,4 +39,4 @@ def info(name: str) -> None:
 @click.option("--from", "source", help="Base URL (http://, https://, file://) or a directory holding the archives.")
 def fetch(name: str, source: str | None) -> None:
     """Download NAME into the data cache (HARNESS_DATA_DIR)."""
-    click.echo(plugins.get_dataset(name)().fetch(source))
+    click.echo(plugins.DATASETS.get(name)().fetch(source))

@@ -49,8 +49,8 @@ def command(solver: str, dataset: str, maps: tuple[str, ...], scen: str | None, 
             param_pairs: tuple[str, ...], out: str, force: bool, as_json: bool) -> None:  # fmt: skip
     """Run SOLVER on instances of DATASET; every solution is validated and stored."""
     limit_threads()
-    solver_cls = plugins.get_solver(solver)
-    source = plugins.get_dataset(dataset)()
+    solver_cls = plugins.SOLVERS.get(solver)
+    source = plugins.DATASETS.get(dataset)()
     limit = time_limit if time_limit is not None else 60.0
     if limit <= 0:
         raise HarnessError(f"--time-limit {limit:g}: must be positive")

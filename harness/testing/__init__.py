@@ -13,15 +13,16 @@ or without it: ``for check in solver_checks(MySolver): check()``.
 from __future__ import annotations
 
 import copy
+import time
 from dataclasses import dataclass
-from typing import Any, Callable
+from typing import Any, Callable, NamedTuple
 
 import numpy as np
 
-from ..interfaces import Executor, Meter, Solver
+from ..interfaces import Executor, Meter, SolveContext, Solver, SolverOutput
 from ..ledger import InformationLedger
-from ..model import GridMap, Instance, Provenance
-from ..runner import kill_after, run_isolated
+from ..model import Cell, GridMap, Instance, Provenance
+from ..runner import RunResult, kill_after, run_isolated
 from ..validate import validate
 
 
@@ -41,20 +42,43 @@ class ConformanceError(AssertionError):
     """A plugin broke the harness's contract."""
 
 
-def grid(name: str, *rows: str) -> GridMap:
+def grid(*rows: str, name: str = "hand") -> GridMap:
     """A map from rows of ``.`` (free) and ``@`` (blocked)."""
     return GridMap(name, np.array([[ch == "." for ch in row] for row in rows], dtype=bool))
 
 
 def instance(g: GridMap, starts: list[tuple[int, int]], goals: list[tuple[int, int]]) -> Instance:
-    return Instance(g, tuple(starts), tuple(goals), Provenance("kit", g.name, len(starts)))
+    """Agent ``i`` goes from ``starts[i]`` to ``goals[i]`` on ``g``."""
+    return Instance(g, tuple(starts), tuple(goals), Provenance("test", g.name, len(starts)))
 
 
-OPEN = grid("kit-open-5x5", ".....", ".....", ".....", ".....", ".....")
-BAY = grid("kit-bay", "@@@@@.@", ".......")
-MAZE = grid("kit-maze", "......", ".@@.@.", ".@....", "...@@.", ".@....", "...@..")
-WALLED = grid("kit-walled", "..@..", "..@..", "..@..")
-DENSE = grid("kit-dense", *["." * 8] * 8)
+class Solved(NamedTuple):
+    """What ``solve`` hands back: the output, the ledger and the statistics."""
+
+    output: SolverOutput
+    ledger: InformationLedger
+    stats: dict[str, Any]
+
+
+def solve(solver_cls: type[Solver], inst: Instance, limit: float = 30, seed: int = 0, **params: Any) -> Solved:
+    """Run a solver in this process (no isolation: for unit tests that read its
+    ledger and statistics) and check a solved output with the validator."""
+    ledger = InformationLedger(inst.agents)
+    context = SolveContext(time.monotonic() + limit, limit, seed, ledger)
+    output = solver_cls(**params).solve(inst, context)
+    if output.status == "solved":
+        assert output.paths is not None
+        problems = validate(inst, output.paths)
+        if problems:
+            raise ConformanceError(f"{solver_cls.name}: solved with an invalid solution: {problems[:2]}")
+    return Solved(output, ledger, context.stats)
+
+
+OPEN = grid(".....", ".....", ".....", ".....", ".....", name="kit-open-5x5")
+BAY = grid("@@@@@.@", ".......", name="kit-bay")
+MAZE = grid("......", ".@@.@.", ".@....", "...@@.", ".@....", "...@..", name="kit-maze")
+WALLED = grid("..@..", "..@..", "..@..", name="kit-walled")
+DENSE = grid(*["." * 8] * 8, name="kit-dense")
 
 SMALL = {
     "cross": instance(OPEN, [(2, 0), (0, 2), (2, 4), (4, 2)], [(2, 4), (4, 2), (2, 0), (0, 2)]),
@@ -63,12 +87,12 @@ SMALL = {
 }
 
 
-def _run(solver_cls: type[Solver], inst: Instance, limit: float = 10.0, seed: int = 0, **params: Any):  # type: ignore[no-untyped-def]
+def _run(solver_cls: type[Solver], inst: Instance, params: dict[str, Any], limit: float = 10.0, seed: int = 0) -> RunResult:
     return run_isolated(solver_cls, params, inst, limit, memory_limit_mb=None, seed=seed)
 
 
-def _expect_solved(solver_cls: type[Solver], label: str, inst: Instance) -> list[list[tuple[int, int]]]:
-    result = _run(solver_cls, inst)
+def _expect_solved(solver_cls: type[Solver], params: dict[str, Any], label: str, inst: Instance) -> list[list[Cell]]:
+    result = _run(solver_cls, inst, params)
     if result.status != "solved":
         detail = result.error or ", ".join(str(v) for v in result.violations[:2])
         raise ConformanceError(f"{solver_cls.name} on {label}: {result.status} ({detail})")
@@ -78,8 +102,16 @@ def _expect_solved(solver_cls: type[Solver], label: str, inst: Instance) -> list
     return result.paths
 
 
-def solver_checks(solver_cls: type[Solver]) -> list[Check]:
-    """Every check a solver plugin must pass."""
+def params_label(params: dict[str, Any] | None) -> str:
+    """``key=value,...`` of a parameter set, for check names (empty: defaults)."""
+    return ",".join(f"{key}={value}" for key, value in sorted((params or {}).items()))
+
+
+def solver_checks(solver_cls: type[Solver], params: dict[str, Any] | None = None) -> list[Check]:
+    """Every check a solver plugin must pass, with ``params`` (default: the
+    declared defaults). Unknown or malformed parameters fail at once."""
+    params = dict(params or {})
+    resolved = solver_cls(**params).params
 
     def class_contract() -> None:
         if not isinstance(getattr(solver_cls, "name", None), str) or not solver_cls.name:
@@ -87,22 +119,26 @@ def solver_checks(solver_cls: type[Solver]) -> list[Check]:
         for key, spec in solver_cls.parameters.items():
             if not spec.help:
                 raise ConformanceError(f"{solver_cls.name}: parameter {key} has no help text")
+            spec.convert(key, spec.default)  # the default must be one of the accepted values
+        for statistic in solver_cls.statistics:
+            if not statistic.help:
+                raise ConformanceError(f"{solver_cls.name}: statistic {statistic.name} has no help text")
         solver_cls()  # defaults alone must construct it
 
     def valid_on_small_instances() -> None:
         for label, inst in SMALL.items():
-            _expect_solved(solver_cls, label, inst)
+            _expect_solved(solver_cls, resolved, label, inst)
 
     def one_agent() -> None:
-        _expect_solved(solver_cls, "one agent", instance(MAZE, [(0, 0)], [(5, 5)]))
+        _expect_solved(solver_cls, resolved, "one agent", instance(MAZE, [(0, 0)], [(5, 5)]))
 
     def start_equals_goal() -> None:
-        _expect_solved(solver_cls, "start equal to goal", instance(OPEN, [(2, 2), (0, 0)], [(2, 2), (4, 4)]))
-        _expect_solved(solver_cls, "everyone at its goal", instance(OPEN, [(1, 1), (3, 3)], [(1, 1), (3, 3)]))
+        _expect_solved(solver_cls, resolved, "start equal to goal", instance(OPEN, [(2, 2), (0, 0)], [(2, 2), (4, 4)]))
+        _expect_solved(solver_cls, resolved, "everyone at its goal", instance(OPEN, [(1, 1), (3, 3)], [(1, 1), (3, 3)]))
 
     def honest_on_infeasible() -> None:
         inst = instance(WALLED, [(0, 0), (2, 4)], [(0, 4), (2, 3)])  # a wall splits the map
-        result = _run(solver_cls, inst, limit=5.0)
+        result = _run(solver_cls, inst, resolved, limit=5.0)
         if result.status in ("solved", "invalid"):
             raise ConformanceError(f"{solver_cls.name}: claimed {result.status} on an unreachable goal")
         if result.error.startswith("killed after"):
@@ -114,22 +150,33 @@ def solver_checks(solver_cls: type[Solver]) -> list[Check]:
         cells = [(r, c) for r in range(8) for c in range(8)]
         inst = instance(DENSE, cells[:40], cells[-1:-41:-1])
         limit = 0.5
-        result = _run(solver_cls, inst, limit=limit)
+        result = _run(solver_cls, inst, resolved, limit=limit)
         if result.error.startswith("killed after"):
-            raise ConformanceError(f"{solver_cls.name}: ignored a {limit} s deadline (killed at {kill_after(limit):.1f} s)")
+            raise ConformanceError(
+                f"{solver_cls.name}: ignored a {limit} s deadline (killed at {kill_after(limit):.1f} s)"
+            )
         if result.status in ("error", "out-of-memory"):
             raise ConformanceError(f"{solver_cls.name}: {result.status} under a short limit: {result.error}")
 
     def deterministic_under_seed() -> None:
         inst = SMALL["maze"]
-        first = _run(solver_cls, inst, seed=7)
-        second = _run(solver_cls, inst, seed=7)
+        first = _run(solver_cls, inst, resolved, seed=7)
+        second = _run(solver_cls, inst, resolved, seed=7)
         if (first.status, first.paths) != (second.status, second.paths):
             raise ConformanceError(f"{solver_cls.name}: two runs with seed 7 gave different results")
 
-    return [Check(f"{solver_cls.name}:{f.__name__}", f) for f in (
-        class_contract, valid_on_small_instances, one_agent, start_equals_goal,
-        honest_on_infeasible, time_limit_respected, deterministic_under_seed)]  # fmt: skip
+    checks = (
+        class_contract,
+        valid_on_small_instances,
+        one_agent,
+        start_equals_goal,
+        honest_on_infeasible,
+        time_limit_respected,
+        deterministic_under_seed,
+    )
+    label = params_label(params)
+    prefix = f"{solver_cls.name}[{label}]" if label else solver_cls.name
+    return [Check(f"{prefix}:{f.__name__}", f) for f in checks]
 
 
 def meter_checks(meter_cls: type[Meter]) -> list[Check]:
@@ -166,15 +213,23 @@ def meter_checks(meter_cls: type[Meter]) -> list[Check]:
         if meter_cls().measure(inst, paths, sample_ledger()) != meter_cls().measure(inst, paths, sample_ledger()):
             raise ConformanceError(f"{meter_cls.name}: two measurements of one run differ")
 
-    return [Check(f"{meter_cls.name}:{f.__name__}", f)
-            for f in (figures_are_plain_data, empty_ledger, leaves_inputs_alone, deterministic)]  # fmt: skip
+    def declares_its_figures() -> None:
+        declared = {figure.name for figure in meter_cls.figures}
+        undeclared = sorted(set(meter_cls().measure(inst, paths, sample_ledger())) - declared)
+        if undeclared:
+            raise ConformanceError(f"{meter_cls.name}: measure() returns undeclared figures {undeclared}")
+
+    checks = (figures_are_plain_data, empty_ledger, leaves_inputs_alone, deterministic, declares_its_figures)
+    return [Check(f"{meter_cls.name}:{f.__name__}", f) for f in checks]
 
 
 def executor_checks(executor_cls: type[Executor], options: dict[str, Any] | None = None) -> list[Check]:
     """Every check an executor plugin must pass (run it against a simulator or dry run)."""
     inst = SMALL["bay-swap"]
-    plan = [[(1, 0), (1, 1), (1, 2), (1, 3), (1, 4), (1, 5), (1, 6)],
-            [(1, 6), (1, 5), (0, 5), (0, 5), (0, 5), (0, 5), (1, 5), (1, 4), (1, 3), (1, 2), (1, 1), (1, 0)]]  # fmt: skip
+    plan = [
+        [(1, 0), (1, 1), (1, 2), (1, 3), (1, 4), (1, 5), (1, 6)],
+        [(1, 6), (1, 5), (0, 5), (0, 5), (0, 5), (0, 5), (1, 5), (1, 4), (1, 3), (1, 2), (1, 1), (1, 0)],
+    ]
 
     def executes_a_valid_plan() -> None:
         assert not validate(inst, plan), "kit plan must be valid"

@@ -62,7 +62,7 @@ class ICMAPF(Solver):
         proof = obvious_infeasibility(instance)
         if proof:
             return SolverOutput("infeasible", message=proof)
-        planner: Planner = plugins.get_planner(self.params["planner"])()
+        planner: Planner = plugins.PLANNERS.get(self.params["planner"])()
         coordinator = Coordinator(instance, planner, context.ledger, self.settings(), context.seed,
                                   context.deadline, context.stats)  # fmt: skip
         try:

@@ -11,7 +11,7 @@ from typing import Any, Callable, Sequence
 
 import numpy as np
 
-from harness import InformationLedger, Instance, Meter, hookimpl
+from harness import InformationLedger, Instance, Meter, Statistic, hookimpl
 from harness.model import Path
 
 __version__ = "0.1.0"
@@ -19,6 +19,14 @@ __version__ = "0.1.0"
 
 class LedgerMeter(Meter):
     name = "ledger"
+    figures = (
+        Statistic("information_units", "Information Units received, summed over agents (the paper's IU)", label="IU"),
+        Statistic("iu_by_kind", "IU by disclosure kind", breakdown=True, prefix="iu"),
+        Statistic("iu_per_agent_mean", "mean IU one agent received", label="IU/agent"),
+        Statistic("iu_per_agent_max", "most IU one agent received", label="IU max"),
+        Statistic("iu_exposed_max", "most IU disclosed about one agent", label="exposed max"),
+        Statistic("disclosures", "disclosures recorded in the ledger"),
+    )
 
     def measure(self, instance: Instance, paths: Sequence[Path] | None, ledger: InformationLedger) -> dict[str, Any]:
         agents = max(instance.agents, 1)

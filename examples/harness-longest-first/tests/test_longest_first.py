@@ -14,4 +14,4 @@ def test_conformance(harness_check) -> None:  # type: ignore[no-untyped-def]
 
 
 def test_found_through_its_entry_point() -> None:
-    assert plugins.get_solver("longest-first") is LongestFirst
+    assert plugins.SOLVERS.get("longest-first") is LongestFirst
