@@ -27,7 +27,7 @@ from harness import InformationLedger, SolveContext, plugins
 from harness.campaign import run_all
 from harness.model import sum_of_costs
 from harness.runner import limit_threads
-from harness.store import ResultStore
+from harness.results.store import ResultStore
 from harness_cbs import ConflictBasedSearch
 
 PAPER_SR = {("random-32-32-20", 10): 100, ("random-32-32-20", 20): 100, ("random-32-32-20", 30): 100,

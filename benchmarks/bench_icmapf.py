@@ -19,7 +19,7 @@ from harness import plugins
 from harness.campaign import run_all
 from harness.runner import limit_threads
 from harness.selection import parse_list
-from harness.store import ResultStore
+from harness.results.store import ResultStore
 
 # map -> agents -> (SR %, MS, IU) for IC-MAPF, from the paper (None: not reported).
 PAPER = {

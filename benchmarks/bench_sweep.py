@@ -25,10 +25,10 @@ import time
 from pathlib import Path
 
 from harness import InformationLedger, SolveContext, plugins
-from harness.campaign import measure
+from harness.campaign import record
 from harness.experiment import jobs, load
 from harness.runner import limit_threads, preload, run_isolated
-from harness.store import ResultStore, RunKey
+from harness.results.store import ResultStore, RunKey
 from harness.sweep import DaskBackend, LocalBackend, run_sweep
 
 SCALING = """
@@ -55,7 +55,7 @@ def overhead(runs: int) -> list[str]:
             started = time.perf_counter()
             result = run_isolated(solver, params, instance, 10.0, 4096, 0)
             key = RunKey(solver.name, solver.version, params, instance.provenance, 10.0, i)
-            store.record(key, solver.central, 4096, result, measure(instance, result))
+            record(store, key, solver, 4096, instance, result)
             through.append(time.perf_counter() - started)
             own.append(result.runtime_s)
             started = time.perf_counter()

@@ -3,6 +3,8 @@ much information about other agents each one uses (Information Units)."""
 
 from __future__ import annotations
 
+from typing import Any
+
 from .hookspecs import hookimpl
 from .interfaces import (
     Better,
@@ -11,8 +13,8 @@ from .interfaces import (
     Executor,
     Meter,
     Parameter,
-    PlanRequest,
     Planner,
+    PlanRequest,
     SolveContext,
     Solver,
     SolverOutput,
@@ -22,6 +24,17 @@ from .ledger import Disclosure, InformationLedger
 from .model import Cell, GridMap, Instance, Provenance
 
 __version__ = "0.1.0"
+
+
+def __getattr__(name: str) -> Any:
+    # read_results pulls in pandas: loaded on first use, so that solvers' child
+    # processes and ``harness --help`` do not pay for it.
+    if name == "read_results":
+        from .results.frame import read_results
+
+        return read_results
+    raise AttributeError(f"module 'harness' has no attribute {name!r}")
+
 
 __all__ = [
     "Better",
@@ -43,4 +56,5 @@ __all__ = [
     "SolverOutput",
     "Statistic",
     "hookimpl",
+    "read_results",
 ]

@@ -4,29 +4,50 @@ rest one isolated child at a time, meter and store each run as it ends."""
 from __future__ import annotations
 
 import sqlite3
-from typing import Any, Callable
+from collections.abc import Callable
+from typing import Any
 
 from . import plugins
-from .interfaces import Solver
-from .ledger import InformationLedger
+from .interfaces import Meter, Solver, Statistic
 from .model import Instance
+from .results.store import ResultStore, RunKey
 from .runner import RunResult, preload, run_isolated
-from .store import ResultStore, RunKey
 
 Event = Callable[[str, Instance, "sqlite3.Row | None"], None]
 
 
+def meters() -> list[type[Meter]]:
+    """The meters that measure every run: the registered ones whose requirements are installed."""
+    return list(plugins.METERS.available().values())
+
+
+def figures() -> tuple[Statistic, ...]:
+    """Every figure the meters declare (the store gives each a column)."""
+    return tuple(figure for meter in meters() for figure in meter.figures)
+
+
 def measure(instance: Instance, result: RunResult) -> dict[str, Any]:
-    """Every registered meter's figures for one run, merged."""
-    ledger = result.ledger or InformationLedger(instance.agents)
-    figures: dict[str, Any] = {}
-    for meter_cls in plugins.METERS.all().values():
-        if plugins.missing_requirements(meter_cls):
-            continue
-        figures.update(meter_cls().measure(instance, result.paths, ledger))
+    """Every meter's figures for one run, merged. A run that died before it
+    reported its ledger has no figures: nothing was measured, so nothing is
+    stored as zero."""
     if result.ledger is None:
-        figures["information_units"] = None  # the run died before reporting its ledger
-    return figures
+        return {}
+    measured: dict[str, Any] = {}
+    for meter_cls in meters():
+        measured.update(meter_cls().measure(instance, result.paths, result.ledger))
+    return measured
+
+
+def record(
+    store: ResultStore,
+    key: RunKey,
+    solver_cls: type[Solver],
+    memory_limit_mb: int | None,
+    instance: Instance,
+    result: RunResult,
+) -> sqlite3.Row:
+    """Meter one finished run and store it with its figures."""
+    return store.record(key, solver_cls.central, memory_limit_mb, result, measure(instance, result), figures())
 
 
 def run_all(
@@ -53,7 +74,7 @@ def run_all(
             continue
         on_event("started", instance, None)
         result = run_isolated(solver_cls, resolved, instance, time_limit, memory_limit_mb, seed)
-        row = store.record(key, solver_cls.central, memory_limit_mb, result, measure(instance, result))
+        row = record(store, key, solver_cls, memory_limit_mb, instance, result)
         on_event("finished", instance, row)
         done.append((row, False))
     return done

@@ -9,16 +9,17 @@ Expanding it gives the runs: one per (solver, instance, repetition).
 from __future__ import annotations
 
 import tomllib
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 from . import plugins
 from .errors import HarnessError
 from .interfaces import Dataset, Solver
 from .model import Instance
+from .results.store import RunKey
 from .selection import Selection, instances, parse_list
-from .store import RunKey
 
 
 @dataclass(frozen=True)
@@ -142,8 +143,13 @@ def _solver(where: _Where, data: Any, prefix: str) -> SolverEntry:
     params = data.get("params", {})
     if not isinstance(params, dict):
         raise where.error(prefix + "params", "must be a table of solver parameters")
-    return SolverEntry(name, where.text(data, "label", prefix, name), float(limit), dict(params),
-                       where.integer(data, "max_agents", prefix, None, minimum=1))  # fmt: skip
+    return SolverEntry(
+        name,
+        where.text(data, "label", prefix, name),
+        float(limit),
+        dict(params),
+        where.integer(data, "max_agents", prefix, None, minimum=1),
+    )
 
 
 class _Where:
@@ -198,7 +204,9 @@ def jobs(experiment: Experiment, notify: Callable[[str], None] = lambda line: No
         raise HarnessError(f"{experiment.path}: dataset: {error}") from None
     chosen: list[Instance] = []
     for i, block in enumerate(experiment.blocks):
-        selection = Selection([block.map], list(block.agents), block.scen_type, block.scenarios, block.generate, block.seed)
+        selection = Selection(
+            [block.map], list(block.agents), block.scen_type, block.scenarios, block.generate, block.seed
+        )
         try:
             chosen.extend(instances(source, selection, notify))
         except HarnessError as error:
@@ -215,6 +223,16 @@ def jobs(experiment: Experiment, notify: Callable[[str], None] = lambda line: No
                 continue
             for seed in range(experiment.repetitions):
                 key = RunKey(solver_cls.name, solver_cls.version, params, instance.provenance, entry.time_limit, seed)
-                result.append(Job(key, solver_cls, params, instance, entry.time_limit, experiment.memory_limit_mb,
-                                  seed, entry.label))  # fmt: skip
+                result.append(
+                    Job(
+                        key,
+                        solver_cls,
+                        params,
+                        instance,
+                        entry.time_limit,
+                        experiment.memory_limit_mb,
+                        seed,
+                        entry.label,
+                    )
+                )
     return result

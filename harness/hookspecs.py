@@ -7,7 +7,8 @@ exposed through the ``harness`` entry-point group. Registration hooks take a
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Callable
+from collections.abc import Callable
+from typing import TYPE_CHECKING
 
 import pluggy
 

@@ -10,9 +10,10 @@ from __future__ import annotations
 
 import time
 from abc import ABC, abstractmethod
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from enum import Enum
-from typing import Any, ClassVar, Literal, Sequence
+from typing import Any, ClassVar, Literal
 
 from .errors import HarnessError
 from .ledger import InformationLedger
@@ -91,7 +92,10 @@ class Statistic:
     for meter figures); a ``breakdown`` (a dict from key to number) gets one
     column per key, ``PREFIX.KEY``, and ``order`` is the order figures show its
     keys in (keys not listed follow, sorted). ``label`` is the short heading
-    tables and plots use (``--metrics LABEL``).
+    tables and plots use (``--metrics LABEL``); ``log`` draws it on a log
+    scale. A solver statistic that is a breakdown with a ``figure`` name gets
+    a stacked-bar figure of that name from ``harness plot`` (IC-MAPF's repair
+    tiers: ``strategy-usage``).
     """
 
     name: str
@@ -101,6 +105,8 @@ class Statistic:
     breakdown: bool = False
     prefix: str | None = None
     order: tuple[str, ...] = ()
+    log: bool = False
+    figure: str | None = None
 
     @property
     def heading(self) -> str:

@@ -2,8 +2,8 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from typing import Callable, Sequence
 
 from .errors import HarnessError
 from .interfaces import Dataset
@@ -43,7 +43,9 @@ class Selection:
     seed: int = 0
 
 
-def instances(dataset: Dataset, selection: Selection, notify: Callable[[str], None] = lambda line: None) -> list[Instance]:
+def instances(
+    dataset: Dataset, selection: Selection, notify: Callable[[str], None] = lambda line: None
+) -> list[Instance]:
     """Every instance the selection names, built up front so a bad choice fails before any run.
 
     Without ``--scen`` or ``--instances`` a map's first scenario is used; a map
@@ -65,8 +67,10 @@ def instances(dataset: Dataset, selection: Selection, notify: Callable[[str], No
                             f"map {map_name} has no {selection.scen_type} scenarios (it has {other} ones: "
                             f"--scen-type {other}), or generate instances with --instances N --seed S"
                         )
-                notify(f"Map {map_name} has no scenario files: generating 1 instance (seed {selection.seed}); "
-                       "use --instances N --seed S for more")  # fmt: skip
+                notify(
+                    f"Map {map_name} has no scenario files: generating 1 instance (seed {selection.seed}); "
+                    "use --instances N --seed S for more"
+                )
         if scens is not None and selection.instances is None:
             for number in scens:
                 for agents in selection.agents:

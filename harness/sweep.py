@@ -14,21 +14,24 @@ import concurrent.futures
 import multiprocessing
 import time
 from abc import ABC, abstractmethod
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
-from typing import Any, Callable, Iterable
+from typing import Any
 
-from .campaign import measure
+from .campaign import record
 from .errors import HarnessError
 from .experiment import Job
+from .results.store import ResultStore
 from .runner import RunResult, limit_threads, preload, run_isolated
-from .store import ResultStore
 
 
 def execute(job: Job) -> RunResult:
     """What a worker does with one job. Module-level, so that Dask can ship it."""
     if multiprocessing.current_process().daemon:
-        raise RuntimeError("this worker process is daemonic and may not start the run's child process: "
-                           "start Dask workers with DASK_DISTRIBUTED__WORKER__DAEMON=False")  # fmt: skip
+        raise RuntimeError(
+            "this worker process is daemonic and may not start the run's child process: "
+            "start Dask workers with DASK_DISTRIBUTED__WORKER__DAEMON=False"
+        )
     limit_threads()
     return run_isolated(job.solver_cls, job.params, job.instance, job.time_limit, job.memory_limit_mb, job.seed)
 
@@ -45,8 +48,8 @@ class Backend(ABC):
     def wait(self, pending: set[Any]) -> tuple[set[Any], set[Any]]:
         """Block until at least one of ``pending`` is done: ``(done, still pending)``."""
 
-    def close(self) -> None:
-        pass
+    def close(self) -> None:  # noqa: B027  # optional: only backends holding resources override it
+        """Release what the backend holds (a cluster client); nothing by default."""
 
 
 class LocalBackend(Backend):
@@ -81,8 +84,7 @@ class DaskBackend(Backend):
         # Each run is a child process of its worker; daemonic workers may not have children.
         dask.config.set({"distributed.worker.daemon": False})
         if address == "local":
-            self.cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                                        dashboard_address=None)  # fmt: skip
+            self.cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None)
             self.client = Client(self.cluster)
         else:
             try:
@@ -178,8 +180,7 @@ def run_sweep(jobs: Iterable[Job], store: ResultStore, backend: Backend, on_even
                     tally.lost += 1
                     on_event("lost", job, f"{type(error).__name__}: {error}", progress)
                     continue
-                row = store.record(job.key, job.solver_cls.central, job.memory_limit_mb, result,
-                                   measure(job.instance, result))  # fmt: skip
+                row = record(store, job.key, job.solver_cls, job.memory_limit_mb, job.instance, result)
                 _count(tally, row["status"])
                 on_event("finished", job, row, progress)
         progress.running = 0

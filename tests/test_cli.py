@@ -10,7 +10,7 @@ import pytest
 from click.testing import CliRunner
 
 from harness.cli import build
-from harness.formats import write_visualizer
+from harness.results.formats import write_visualizer
 
 RUN_10_50 = ["run", "--solver", "pp", "--dataset", "movingai", "--map", "random-32-32-20", "--scen", "1",
              "--agents", "10:50:10"]  # fmt: skip

@@ -11,9 +11,9 @@ import pytest
 from harness.testing.fixtures import run_into
 from test_cli import harness, user_error
 
-from harness.formats import read_tracker_plan, read_visualizer, tracker_plan
+from harness.results.formats import read_tracker_plan, read_visualizer, tracker_plan
 from harness.model import position
-from harness.store import ResultStore, unpack_paths
+from harness.results.store import ResultStore, unpack_paths
 from harness.validate import validate
 
 

@@ -11,7 +11,7 @@ from harness.testing.fixtures import run_into
 from test_cli import harness, user_error
 
 from harness.model import position
-from harness.store import ResultStore, unpack_ledger, unpack_paths
+from harness.results.store import ResultStore, unpack_ledger, unpack_paths
 
 SVG = "{http://www.w3.org/2000/svg}"
 

@@ -18,7 +18,7 @@ from click.testing import CliRunner
 from harness import Dataset, Meter, hookimpl, hookspecs, plugins
 from harness.cli import build
 from harness.errors import HarnessError
-from harness.store import ResultStore
+from harness.results.store import ResultStore
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -59,7 +59,7 @@ def test_register_meters(registered, tmp_path: Path) -> None:  # type: ignore[no
     assert result.exit_code == 0
     with ResultStore(tmp_path / "r.db") as store:
         (row,) = store.runs()
-    from harness.store import unpack_paths
+    from harness.results.store import unpack_paths
 
     paths = unpack_paths(row["solution"])
     assert json.loads(row["metrics"])["moves"] == sum(a != b for p in paths for a, b in zip(p, p[1:]))

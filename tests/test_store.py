@@ -13,7 +13,7 @@ from harness.testing.fixtures import kill_after_finished
 from harness import plugins
 from harness.campaign import run_all
 from harness.errors import HarnessError
-from harness.store import FORMAT_VERSION, ResultStore, unpack_ledger, unpack_paths
+from harness.results.store import FORMAT_VERSION, ResultStore, unpack_ledger, unpack_paths
 from harness.validate import validate
 
 

@@ -17,7 +17,7 @@ from test_cli import harness, user_error
 
 from harness.errors import HarnessError
 from harness.experiment import jobs, load
-from harness.store import ResultStore
+from harness.results.store import ResultStore
 
 ROOT = Path(__file__).resolve().parent.parent
 

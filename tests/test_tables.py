@@ -10,14 +10,16 @@ import math
 import re
 from pathlib import Path
 
+import pandas as pd
 import pytest
 from test_cli import harness, user_error
 
+from harness import read_results
 from harness.model import Provenance
-from harness.render import to_latex
+from harness.results.render import to_latex
 from harness.runner import RunResult
-from harness.store import ResultStore, RunKey
-from harness.tables import build, paper_reference
+from harness.results.store import ResultStore, RunKey
+from harness.results.tables import build, paper_reference
 
 # (solver, params, map, agents, scen, status, makespan, IU, runtime)
 RUNS = [
@@ -43,21 +45,20 @@ def results(tmp_path: Path) -> Path:
     return path
 
 
-def runs(path: Path) -> list:  # type: ignore[type-arg]
-    with ResultStore(path) as store:
-        return list(store.runs())
+def runs(path: Path) -> pd.DataFrame:
+    return read_results(path)
 
 
 def test_means_follow_the_papers_definitions(results: Path) -> None:
     table = build(runs(results), metrics=("SR", "MS", "SOC", "IU", "runtime"))
     row20 = ("random-32-32-20", "20")
-    cbs = table.cells[(row20, "cbs")]
+    cbs = {label: table.value(row20, "cbs", label) for label in table.labels}
     assert cbs["SR"].mean == 50.0  # one of two solved
     assert cbs["MS"].mean == 60.0 and cbs["MS"].n == 1  # over solved runs only
     assert cbs["SOC"].mean == 180.0
     assert cbs["runtime"].mean == 65.0  # over all runs
     assert cbs["IU"].mean is None
-    assert table.cells[(row20, "icmapf")]["IU"].mean == 20.0
+    assert table.value(row20, "icmapf", "IU").mean == 20.0
     assert table.best(row20, "SR") == {"icmapf"} and table.best(row20, "MS") == {"cbs", "icmapf"}  # a tie: both
     assert table.best(("random-32-32-20", "10"), "MS") == {"cbs"}
 
@@ -66,11 +67,11 @@ def test_groups_spread_and_relative_iu(results: Path) -> None:
     table = build(runs(results), groups="10-20", metrics=("MS", "IU"), spread="std", relative_to="icmapf")
     row = ("random-32-32-20", "10-20")
     assert table.rows == [row]
-    ms = table.cells[(row, "icmapf")]["MS"]
+    ms = table.value(row, "icmapf", "MS")
     values = [44, 52, 58, 62]
     mean = sum(values) / 4
     assert ms.mean == mean and math.isclose(ms.spread, math.sqrt(sum((v - mean) ** 2 for v in values) / 3))
-    ci = build(runs(results), groups="10-20", metrics=("MS",), spread="ci").cells[(row, "icmapf")]["MS"]
+    ci = build(runs(results), groups="10-20", metrics=("MS",), spread="ci").value(row, "icmapf", "MS")
     assert math.isclose(ci.spread, 1.96 * ms.spread / 2)
     md = harness("table", str(results), "--group", "10-20", "--metrics", "IU", "--relative-to", "cbs", "--format", "md")
     assert md.stdout.splitlines()[2] == "| random-32-32-20 | 10-20 | - | - |"  # no reference IU: no ratio
@@ -143,7 +144,8 @@ def test_compare_paper_puts_published_numbers_beside_ours(results: Path) -> None
 def test_bad_choices_are_one_line(results: Path, tmp_path: Path) -> None:
     user_error(harness("table", str(tmp_path / "none.db")), f"{tmp_path / 'none.db'}: no such results file")
     user_error(harness("table", str(results), "--metrics", "SR,speed"),
-               "--metrics: unknown metric 'speed' (known: SR, MS, SOC, IU, runtime)")  # fmt: skip
+               "--metrics: unknown metric 'speed' (known: SR, MS, SOC, runtime, IU, IU/agent, IU max, exposed max, "
+               "disclosures, and solver statistics: harness plugins NAME)")  # fmt: skip
     user_error(harness("table", str(results), "--solvers", "lacam"), "--solvers: lacam not in the results (there: cbs, icmapf)")
     user_error(harness("table", str(results), "--group", "10-30,20-40"), "--group '10-30,20-40': 20-40 overlaps 10-30")
     user_error(harness("table", str(results), "--by", "scen"), "--by scen: each field must be 'map' or 'agents'")

@@ -10,9 +10,9 @@ from pathlib import Path
 import click
 
 from ..errors import HarnessError
-from ..formats import TRACKER_FIELDS, tracker_row, write_visualizer
-from ..report import run_json
-from ..stored import StoredRun, open_results, select
+from ..results.formats import TRACKER_FIELDS, tracker_row, write_visualizer
+from ..results.stored import StoredRun, open_results, select
+from ..results.summary import run_json
 
 
 @click.command("export")
@@ -21,7 +21,9 @@ from ..stored import StoredRun, open_results, select
 @click.option("--all", "everything", is_flag=True, help="Every solved run.")
 @click.option("--format", "fmt", required=True, type=click.Choice(["visualizer", "tracker", "json"]))
 @click.option("--rle", is_flag=True, help="Tracker plans run-length encoded (5r2d instead of rrrrrdd).")
-@click.option("--out", help="File to write; for --all --format visualizer a folder (one file per run). Default: stdout.")
+@click.option(
+    "--out", help="File to write; for --all --format visualizer a folder (one file per run). Default: stdout."
+)
 def command(results: str, run_id: int | None, everything: bool, fmt: str, rle: bool, out: str | None) -> None:
     """Write solutions of RESULTS as mapf-visualizer text, MAPF tracker CSV or JSON."""
     with open_results(results) as store:
@@ -47,8 +49,10 @@ def command(results: str, run_id: int | None, everything: bool, fmt: str, rle: b
         if everything:
             generated = [r for r in solved if r.row["scen"] is None]
             if generated:
-                click.echo(f"Skipped {len(generated)} runs on generated instances: the tracker takes scenario instances",
-                           err=True)  # fmt: skip
+                click.echo(
+                    f"Skipped {len(generated)} runs on generated instances: the tracker takes scenario instances",
+                    err=True,
+                )
             solved = [r for r in solved if r.row["scen"] is not None]
         for run in solved:
             writer.writerow(tracker_row(run.instance, run.paths, rle))  # type: ignore[arg-type]

@@ -6,16 +6,21 @@ from pathlib import Path
 
 import click
 
-from ..plots import plot_all
-from ..stored import open_results
+from ..results.frame import read_results
+from ..results.plots import DEFAULT_PANELS, plot_all
 
 
 @click.command("plot")
 @click.argument("results", type=click.Path(dir_okay=False))
 @click.option("--out", required=True, help="Folder for results.png/.svg and strategy-usage.png/.svg.")
-def command(results: str, out: str) -> None:
+@click.option(
+    "--metrics",
+    default=",".join(DEFAULT_PANELS),
+    show_default=True,
+    help="Panels of results.png: SR, MS, SOC, runtime and any figure or statistic plugins declare.",
+)
+def command(results: str, out: str, metrics: str) -> None:
     """Plot SR, MS, IU and runtime against agent count per map, and strategy usage."""
-    with open_results(results) as store:
-        runs = list(store.runs())
-    for path in plot_all(runs, Path(out)):
+    panels = tuple(part.strip() for part in metrics.split(",") if part.strip())
+    for path in plot_all(read_results(results), Path(out), panels):
         click.echo(f"Wrote {path}", err=True)

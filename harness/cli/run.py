@@ -12,11 +12,13 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 from .. import plugins
 from ..campaign import run_all
 from ..errors import HarnessError
-from ..report import run_json, summarise, table
+from ..results.frame import frame
+from ..results.store import ResultStore
+from ..results.summary import run_json, summary_table
 from ..runner import limit_threads
 from ..selection import Selection, parse_list
 from ..selection import instances as instances_of
-from ..store import ResultStore
+from .output import print_table
 
 
 def _params(pairs: tuple[str, ...]) -> dict[str, str]:
@@ -37,16 +39,33 @@ def _params(pairs: tuple[str, ...]) -> dict[str, str]:
 @click.option("--scen-type", default="random", show_default=True, type=click.Choice(["random", "even"]))
 @click.option("--agents", help="Agent counts, e.g. 10,20 or 10:50:10 (stop included). Default: the dataset's.")
 @click.option("--instances", type=int, help="Generate N seeded instances per map instead of reading scenarios.")
-@click.option("--seed", type=int, default=0, show_default=True, help="First seed for --instances; also the solver's seed.")
+@click.option(
+    "--seed", type=int, default=0, show_default=True, help="First seed for --instances; also the solver's seed."
+)
 @click.option("--time-limit", type=float, help="Seconds per run, enforced by the harness. Default: 60.")
-@click.option("--memory-limit", type=int, default=4096, show_default=True, help="MB of address space per run (0: no cap).")
+@click.option(
+    "--memory-limit", type=int, default=4096, show_default=True, help="MB of address space per run (0: no cap)."
+)
 @click.option("--param", "param_pairs", multiple=True, help="Solver parameter KEY=VALUE; repeatable.")
 @click.option("--out", default="results/harness.db", show_default=True, help="Results database.")
 @click.option("--force", is_flag=True, help="Rerun runs that are already recorded.")
 @click.option("--json", "as_json", is_flag=True, help="Print one JSON object per run instead of the table.")
-def command(solver: str, dataset: str, maps: tuple[str, ...], scen: str | None, scen_type: str, agents: str | None,
-            instances: int | None, seed: int, time_limit: float | None, memory_limit: int,
-            param_pairs: tuple[str, ...], out: str, force: bool, as_json: bool) -> None:  # fmt: skip
+def command(
+    solver: str,
+    dataset: str,
+    maps: tuple[str, ...],
+    scen: str | None,
+    scen_type: str,
+    agents: str | None,
+    instances: int | None,
+    seed: int,
+    time_limit: float | None,
+    memory_limit: int,
+    param_pairs: tuple[str, ...],
+    out: str,
+    force: bool,
+    as_json: bool,
+) -> None:
     """Run SOLVER on instances of DATASET; every solution is validated and stored."""
     limit_threads()
     solver_cls = plugins.SOLVERS.get(solver)
@@ -74,7 +93,7 @@ def command(solver: str, dataset: str, maps: tuple[str, ...], scen: str | None, 
         for row, reused in rows:
             click.echo(json.dumps(run_json(row, reused)))
         return
-    Console().print(table(summarise(r for r, _ in rows), f"{solver} on {dataset} ({len(rows)} runs, {out})"))
+    print_table(summary_table(frame(r for r, _ in rows), f"{solver} on {dataset} ({len(rows)} runs, {out})"))
 
 
 class _Progress:
@@ -84,8 +103,14 @@ class _Progress:
         self.console, self.total, self.count = console, total, 0
         self.bar: Progress | None = None
         if console.is_terminal:
-            self.bar = Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
-                                TimeElapsedColumn(), console=console, transient=True)  # fmt: skip
+            self.bar = Progress(
+                TextColumn("{task.description}"),
+                BarColumn(),
+                MofNCompleteColumn(),
+                TimeElapsedColumn(),
+                console=console,
+                transient=True,
+            )
             self.task = self.bar.add_task("running", total=total)
 
     def __enter__(self) -> _Progress:

@@ -6,9 +6,9 @@ from pathlib import Path
 
 import click
 
-from ..animate import alerts, gif, svg
 from ..errors import HarnessError
-from ..stored import open_results, select
+from ..results.animate import alerts, gif, svg
+from ..results.stored import open_results, select
 
 
 @click.command("show")

@@ -13,8 +13,8 @@ from rich.table import Table
 
 from ..errors import HarnessError
 from ..experiment import Job, jobs, load
+from ..results.store import ResultStore
 from ..runner import limit_threads
-from ..store import ResultStore
 from ..sweep import Backend, DaskBackend, LocalBackend, Progress, run_sweep
 
 
@@ -39,8 +39,11 @@ def command(experiment: str, workers: int | None, dask_address: str | None, out:
             progress = run_sweep(planned, store, backend, display.event)
     lost = sum(t.lost for t in progress.labels.values())
     summary = ", ".join(f"{label}: {t.done - t.lost}/{t.total}" for label, t in progress.labels.items())
-    click.echo(f"Sweep {spec.name}: {progress.new_done - lost} runs made, "
-               f"{sum(t.skipped for t in progress.labels.values())} already recorded ({summary}) -> {path}", err=True)  # fmt: skip
+    click.echo(
+        f"Sweep {spec.name}: {progress.new_done - lost} runs made, "
+        f"{sum(t.skipped for t in progress.labels.values())} already recorded ({summary}) -> {path}",
+        err=True,
+    )
     if lost:
         raise HarnessError(f"{lost} runs could not be completed by the workers (see above); rerun to retry them")
 
@@ -81,8 +84,10 @@ class _Display:
     @staticmethod
     def _table(progress: Progress) -> Table:
         eta = progress.eta_s()
-        table = Table(title=f"sweep: {progress.new_done}/{progress.new_total} new runs, {progress.running} running"
-                            + (f", ETA {eta:.0f} s" if eta is not None else ""))  # fmt: skip
+        table = Table(
+            title=f"sweep: {progress.new_done}/{progress.new_total} new runs, {progress.running} running"
+            + (f", ETA {eta:.0f} s" if eta is not None else "")
+        )
         for heading in ("solver", "done", "of", "failed", "not run by a worker"):
             table.add_column(heading, justify="left" if heading == "solver" else "right")
         for label, tally in progress.labels.items():

@@ -3,12 +3,12 @@
 from __future__ import annotations
 
 import click
-from rich.console import Console
 
-from .. import render
 from ..errors import HarnessError
-from ..stored import open_results
-from ..tables import build
+from ..results import render
+from ..results.frame import read_results
+from ..results.tables import build
+from .output import print_table
 
 
 def _split(text: str | None) -> list[str]:
@@ -20,28 +20,54 @@ def _split(text: str | None) -> list[str]:
 @click.option("--by", default="map,agents", show_default=True, help="Row fields: map, agents, or both.")
 @click.option("--group", help="Agent ranges pooled into one row, e.g. 10-30,40-60,70-90,100,128.")
 @click.option("--solvers", help="Methods (columns) to show, in order; default: all in the results.")
-@click.option("--metrics", default="SR,MS,IU", show_default=True, help="Any of SR, MS, SOC, IU, runtime.")
+@click.option(
+    "--metrics",
+    default="SR,MS,IU",
+    show_default=True,
+    help="Any of SR, MS, SOC, runtime and the figures and statistics plugins declare (`harness plugins NAME`).",
+)
 @click.option("--relative-to", help="Show IU as N-times this method's IU (the paper's style).")
 @click.option("--spread", type=click.Choice(["std", "ci"]), help="Add the standard deviation or a 95 % CI half-width.")
-@click.option("--compare", type=click.Choice(["paper"]), help="Put the IC-MAPF paper's Table 1 beside the measured values.")
-@click.option("--format", "fmt", default="rich", show_default=True,
-              type=click.Choice(["rich", "md", "csv", "latex", "json"]))  # fmt: skip
-def command(results: str, by: str, group: str | None, solvers: str | None, metrics: str, relative_to: str | None,
-            spread: str | None, compare: str | None, fmt: str) -> None:  # fmt: skip
+@click.option(
+    "--compare", type=click.Choice(["paper"]), help="Put the IC-MAPF paper's Table 1 beside the measured values."
+)
+@click.option(
+    "--format", "fmt", default="rich", show_default=True, type=click.Choice(["rich", "md", "csv", "latex", "json"])
+)
+@click.option(
+    "--width",
+    type=click.IntRange(20, 100_000),
+    help="Characters per line of the rich table (default: the terminal's, or the table's own width in a pipe or file).",
+)
+def command(
+    results: str,
+    by: str,
+    group: str | None,
+    solvers: str | None,
+    metrics: str,
+    relative_to: str | None,
+    spread: str | None,
+    compare: str | None,
+    fmt: str,
+    width: int | None,
+) -> None:
     """Print RESULTS as a table: rows by map and agents, a column group per method."""
-    with open_results(results) as store:
-        runs = list(store.runs())
-    table = build(runs, tuple(_split(by)), group, _split(solvers) or None, tuple(_split(metrics)), relative_to, spread,
-                  compare == "paper")  # fmt: skip
+    runs = read_results(results)
+    table = build(
+        runs,
+        tuple(_split(by)),
+        group,
+        _split(solvers) or None,
+        tuple(_split(metrics)),
+        relative_to,
+        spread,
+        compare == "paper",
+    )
     if not table.rows:
         raise HarnessError(f"{results}: no runs of the chosen solvers")
     title = f"{results}: {len(runs)} runs" + (" beside the IC-MAPF paper's Table 1" if compare else "")
     if fmt == "rich":
-        console = Console()
-        wide = 24 * len(table.by) + 12 * len(render.columns(table))
-        if not console.is_terminal:
-            console = Console(width=max(console.width, wide))  # a file or pipe: never squeeze the columns
-        console.print(render.to_rich(table, title))
+        print_table(render.to_rich(table, title), width)
     elif fmt == "md":
         click.echo(render.to_markdown(table), nl=False)
     elif fmt == "csv":

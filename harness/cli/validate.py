@@ -5,10 +5,10 @@ from __future__ import annotations
 import click
 
 from ..errors import HarnessError
-from ..formats import read_visualizer
 from ..instances import from_scen
 from ..model import Provenance, costs
 from ..movingai import read_map, read_scen
+from ..results.formats import read_visualizer
 from ..validate import validate
 
 
@@ -29,7 +29,9 @@ def command(map_file: str, scen_file: str, agents: int, solution: str) -> None:
     if violations:
         for violation in violations:
             click.echo(str(violation))
-        click.echo(f"invalid: {len(violations)} violation(s)" + (" (first 100 shown)" if len(violations) >= 100 else ""))
+        click.echo(
+            f"invalid: {len(violations)} violation(s)" + (" (first 100 shown)" if len(violations) >= 100 else "")
+        )
         raise SystemExit(1)
     per_agent = costs(paths, instance.goals)
     click.echo(f"valid: {agents} agents, makespan {max(per_agent)}, sum of costs {sum(per_agent)}")

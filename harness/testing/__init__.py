@@ -14,8 +14,9 @@ from __future__ import annotations
 
 import copy
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any, Callable, NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -87,7 +88,9 @@ SMALL = {
 }
 
 
-def _run(solver_cls: type[Solver], inst: Instance, params: dict[str, Any], limit: float = 10.0, seed: int = 0) -> RunResult:
+def _run(
+    solver_cls: type[Solver], inst: Instance, params: dict[str, Any], limit: float = 10.0, seed: int = 0
+) -> RunResult:
     return run_isolated(solver_cls, params, inst, limit, memory_limit_mb=None, seed=seed)
 
 

@@ -16,7 +16,6 @@ import pytest
 
 from . import Check, executor_checks, meter_checks, solver_checks
 
-
 KEYWORDS = frozenset({"solver", "params", "meter", "executor", "options"})
 
 

@@ -9,7 +9,8 @@ so a plan can be rehearsed before a lab session.
 
 from __future__ import annotations
 
-from typing import Any, Callable, Sequence
+from collections.abc import Callable, Sequence
+from typing import Any
 
 from harness import ExecutionReport, Executor, Instance, hookimpl
 from harness.model import Cell, Path, position

@@ -7,7 +7,8 @@ so the privacy of the most exposed agent is visible, not only the total.
 
 from __future__ import annotations
 
-from typing import Any, Callable, Sequence
+from collections.abc import Callable, Sequence
+from typing import Any
 
 import numpy as np
 
@@ -20,7 +21,9 @@ __version__ = "0.1.0"
 class LedgerMeter(Meter):
     name = "ledger"
     figures = (
-        Statistic("information_units", "Information Units received, summed over agents (the paper's IU)", label="IU"),
+        Statistic(
+            "information_units", "Information Units received, summed over agents (the paper's IU)", label="IU", log=True
+        ),
         Statistic("iu_by_kind", "IU by disclosure kind", breakdown=True, prefix="iu"),
         Statistic("iu_per_agent_mean", "mean IU one agent received", label="IU/agent"),
         Statistic("iu_per_agent_max", "most IU one agent received", label="IU max"),

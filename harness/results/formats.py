@@ -7,11 +7,12 @@ lines without ``:(`` are headers and are ignored. Every line lists every agent.
 from __future__ import annotations
 
 import re
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Sequence
 
-from .errors import HarnessError
-from .model import Instance, Path as AgentPath, costs, position
+from ..errors import HarnessError
+from ..model import Instance, costs, position
+from ..model import Path as AgentPath
 
 _STEP = re.compile(r"^\s*(\d+)\s*:(.*)$")
 _CELL = re.compile(r"\(\s*(-?\d+)\s*,\s*(-?\d+)\s*\)\s*(?:,\s*|$)")

@@ -15,9 +15,9 @@ from dataclasses import dataclass
 from pathlib import Path
 from xml.sax.saxutils import escape
 
-from .errors import HarnessError
-from .ledger import InformationLedger
-from .model import Instance, position
+from ..errors import HarnessError
+from ..ledger import InformationLedger
+from ..model import Instance, position
 
 STEP_S = 0.4  # seconds per timestep
 
@@ -38,8 +38,16 @@ def alerts(ledger: InformationLedger | None, horizon: int) -> list[Alert]:
         times = [t for _, _, t in disclosure.cells() if t >= 0]
         at = disclosure.at if disclosure.at >= 0 else min(times) if times else 0
         cells = tuple(sorted({(r, c) for r, c, _ in disclosure.cells()}))
-        found.append(Alert(disclosure.recipient, disclosure.kind, max(0, at - 1), min(horizon - 1, at + 1), cells,
-                           disclosure.information_units))  # fmt: skip
+        found.append(
+            Alert(
+                disclosure.recipient,
+                disclosure.kind,
+                max(0, at - 1),
+                min(horizon - 1, at + 1),
+                cells,
+                disclosure.information_units,
+            )
+        )
     return found
 
 
@@ -63,40 +71,58 @@ def svg(instance: Instance, paths: list[list[tuple[int, int]]], found: list[Aler
     duration = f"{horizon * STEP_S:.2f}s"
     width, height = grid.width * size, grid.height * size + 2 * size
     hue = colours(instance.agents)
-    parts = [f'<svg xmlns="http://www.w3.org/2000/svg" width="{width}" height="{height}" viewBox="0 0 {width} {height}">',
-             f"<title>{escape(title)}</title>", f'<rect width="{width}" height="{height}" fill="white"/>']  # fmt: skip
+    parts = [
+        f'<svg xmlns="http://www.w3.org/2000/svg" width="{width}" height="{height}" viewBox="0 0 {width} {height}">',
+        f"<title>{escape(title)}</title>",
+        f'<rect width="{width}" height="{height}" fill="white"/>',
+    ]
     for r in range(grid.height):
         for c in range(grid.width):
             if not grid.free[r, c]:
                 parts.append(f'<rect x="{c * size}" y="{r * size}" width="{size}" height="{size}" fill="#333"/>')
     for agent, (r, c) in enumerate(instance.goals):
-        parts.append(f'<rect x="{c * size + size * 0.2:.1f}" y="{r * size + size * 0.2:.1f}" width="{size * 0.6:.1f}" '
-                     f'height="{size * 0.6:.1f}" fill="none" stroke="{hue[agent]}" stroke-width="{max(1, size // 8)}"/>')  # fmt: skip
+        parts.append(
+            f'<rect x="{c * size + size * 0.2:.1f}" y="{r * size + size * 0.2:.1f}" width="{size * 0.6:.1f}" '
+            f'height="{size * 0.6:.1f}" fill="none" stroke="{hue[agent]}" stroke-width="{max(1, size // 8)}"/>'
+        )
 
     def track(agent: int) -> str:
         xs = ";".join(f"{position(paths[agent], t)[1] * size + size / 2:.1f}" for t in range(horizon))
         ys = ";".join(f"{position(paths[agent], t)[0] * size + size / 2:.1f}" for t in range(horizon))
-        return (f'<animate attributeName="cx" values="{xs}" dur="{duration}" repeatCount="indefinite"/>'
-                f'<animate attributeName="cy" values="{ys}" dur="{duration}" repeatCount="indefinite"/>')  # fmt: skip
+        return (
+            f'<animate attributeName="cx" values="{xs}" dur="{duration}" repeatCount="indefinite"/>'
+            f'<animate attributeName="cy" values="{ys}" dur="{duration}" repeatCount="indefinite"/>'
+        )
 
     def shown(alert: Alert) -> str:
         values = ";".join("1" if alert.first <= t <= alert.last else "0" for t in range(horizon))
-        return f'<animate attributeName="opacity" values="{values}" calcMode="discrete" dur="{duration}" repeatCount="indefinite"/>'
+        return (
+            f'<animate attributeName="opacity" values="{values}" calcMode="discrete" '
+            f'dur="{duration}" repeatCount="indefinite"/>'
+        )
 
     for agent in range(instance.agents):
         r, c = instance.starts[agent]
-        parts.append(f'<circle class="agent" cx="{c * size + size / 2}" cy="{r * size + size / 2}" r="{size * 0.4:.1f}" '
-                     f'fill="{hue[agent]}">{track(agent)}</circle>')  # fmt: skip
+        parts.append(
+            f'<circle class="agent" cx="{c * size + size / 2}" cy="{r * size + size / 2}" r="{size * 0.4:.1f}" '
+            f'fill="{hue[agent]}">{track(agent)}</circle>'
+        )
     for alert in found:
         r, c = instance.starts[alert.recipient]
-        parts.append(f'<circle class="alert" cx="{c * size + size / 2}" cy="{r * size + size / 2}" r="{size * 0.55:.1f}" '
-                     f'fill="none" stroke="red" stroke-width="{max(1, size // 6)}" opacity="0">'
-                     f"{track(alert.recipient)}{shown(alert)}</circle>")  # fmt: skip
+        parts.append(
+            f'<circle class="alert" cx="{c * size + size / 2}" cy="{r * size + size / 2}" r="{size * 0.55:.1f}" '
+            f'fill="none" stroke="red" stroke-width="{max(1, size // 6)}" opacity="0">'
+            f"{track(alert.recipient)}{shown(alert)}</circle>"
+        )
         for r, c in alert.cells:
-            parts.append(f'<rect class="alerted-cell" x="{c * size + size * 0.35:.1f}" y="{r * size + size * 0.35:.1f}" '
-                         f'width="{size * 0.3:.1f}" height="{size * 0.3:.1f}" fill="red" opacity="0">{shown(alert)}</rect>')  # fmt: skip
-    parts.append(f'<text x="4" y="{grid.height * size + size * 1.4:.1f}" font-family="sans-serif" '
-                 f'font-size="{max(10, size)}">{escape(title)}: {len(found)} alerts</text>')  # fmt: skip
+            parts.append(
+                f'<rect class="alerted-cell" x="{c * size + size * 0.35:.1f}" y="{r * size + size * 0.35:.1f}" '
+                f'width="{size * 0.3:.1f}" height="{size * 0.3:.1f}" fill="red" opacity="0">{shown(alert)}</rect>'
+            )
+    parts.append(
+        f'<text x="4" y="{grid.height * size + size * 1.4:.1f}" font-family="sans-serif" '
+        f'font-size="{max(10, size)}">{escape(title)}: {len(found)} alerts</text>'
+    )
     parts.append("</svg>")
     return "\n".join(parts) + "\n"
 
@@ -119,8 +145,11 @@ def gif(instance: Instance, paths: list[list[tuple[int, int]]], found: list[Aler
                 draw.rectangle([c * size, r * size, c * size + size - 1, r * size + size - 1], fill="#333333")
     for agent, (r, c) in enumerate(instance.goals):
         inset = size * 0.2
-        draw.rectangle([c * size + inset, r * size + inset, (c + 1) * size - inset, (r + 1) * size - inset],
-                       outline=hue[agent], width=max(1, size // 8))  # fmt: skip
+        draw.rectangle(
+            [c * size + inset, r * size + inset, (c + 1) * size - inset, (r + 1) * size - inset],
+            outline=hue[agent],
+            width=max(1, size // 8),
+        )
     frames = []
     for t in range(horizon):
         frame = base.copy()
@@ -128,17 +157,36 @@ def gif(instance: Instance, paths: list[list[tuple[int, int]]], found: list[Aler
         live = [a for a in found if a.first <= t <= a.last]
         for alert in live:
             for r, c in alert.cells:
-                pen.rectangle([c * size + size * 0.35, r * size + size * 0.35, c * size + size * 0.65,
-                               r * size + size * 0.65], fill="red")  # fmt: skip
+                pen.rectangle(
+                    [c * size + size * 0.35, r * size + size * 0.35, c * size + size * 0.65, r * size + size * 0.65],
+                    fill="red",
+                )
         for agent, path in enumerate(paths):
             r, c = position(path, t)
-            pen.ellipse([c * size + size * 0.1, r * size + size * 0.1, (c + 1) * size - size * 0.1,
-                         (r + 1) * size - size * 0.1], fill=hue[agent])  # fmt: skip
+            pen.ellipse(
+                [
+                    c * size + size * 0.1,
+                    r * size + size * 0.1,
+                    (c + 1) * size - size * 0.1,
+                    (r + 1) * size - size * 0.1,
+                ],
+                fill=hue[agent],
+            )
         for alert in live:
             r, c = position(paths[alert.recipient], t)
-            pen.ellipse([c * size - size * 0.05, r * size - size * 0.05, (c + 1) * size + size * 0.05,
-                         (r + 1) * size + size * 0.05], outline="red", width=max(1, size // 6))  # fmt: skip
-        told = ", ".join(f"{a.recipient} ({a.kind}, {a.units} IU)" for a in live[:3]) + (" ..." if len(live) > 3 else "")
+            pen.ellipse(
+                [
+                    c * size - size * 0.05,
+                    r * size - size * 0.05,
+                    (c + 1) * size + size * 0.05,
+                    (r + 1) * size + size * 0.05,
+                ],
+                outline="red",
+                width=max(1, size // 6),
+            )
+        told = ", ".join(f"{a.recipient} ({a.kind}, {a.units} IU)" for a in live[:3]) + (
+            " ..." if len(live) > 3 else ""
+        )
         pen.text((4, grid.height * size + 2), f"{title}  t={t}" + (f"  alerted: {told}" if live else ""), fill="black")
         frames.append(frame)
     frames[0].save(out, save_all=True, append_images=frames[1:], duration=int(STEP_S * 1000), loop=0)

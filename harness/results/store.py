@@ -10,23 +10,29 @@ from __future__ import annotations
 import hashlib
 import io
 import json
+import re
 import socket
 import sqlite3
 import time
 import zlib
+from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Iterator
+from typing import Any
 
 import numpy as np
 
-from .errors import HarnessError
-from .ledger import InformationLedger
-from .model import Provenance
-from .runner import RunResult
+from ..errors import HarnessError
+from ..interfaces import Statistic
+from ..ledger import InformationLedger
+from ..model import Provenance
+from ..runner import RunResult
 
 FORMAT_VERSION = 1
 
+#: The columns every store has. Meters' figures get columns of their own, added
+#: the first time a run carrying them is recorded (``figure_columns``), so the
+#: core names no meter: a store holds whatever its meters declared.
 COLUMNS = (
     "run_key TEXT UNIQUE NOT NULL",
     "solver TEXT NOT NULL",
@@ -46,11 +52,6 @@ COLUMNS = (
     "status TEXT NOT NULL",
     "makespan INTEGER",
     "sum_of_costs INTEGER",
-    "information_units INTEGER",
-    "iu_by_kind TEXT",
-    "iu_per_agent_mean REAL",
-    "iu_per_agent_max INTEGER",
-    "iu_exposed_max INTEGER",
     "runtime_s REAL NOT NULL",
     "peak_memory_mb REAL",
     "error TEXT",
@@ -63,6 +64,18 @@ COLUMNS = (
     "host TEXT",
 )
 NAMES = tuple(column.split()[0] for column in COLUMNS)
+_IDENTIFIER = re.compile(r"^[a-z_][a-z0-9_]*$")
+
+
+def figure_columns(figures: tuple[Statistic, ...]) -> dict[str, Statistic]:
+    """The store column of each declared figure (its name); a name that is not
+    a plain lower-case identifier, or that is a core column, is refused."""
+    columns: dict[str, Statistic] = {}
+    for figure in figures:
+        if not _IDENTIFIER.match(figure.name) or figure.name in NAMES:
+            raise HarnessError(f"meter figure {figure.name!r}: needs a lower-case identifier that is not a core column")
+        columns[figure.name] = figure
+    return columns
 
 
 @dataclass(frozen=True)
@@ -77,8 +90,11 @@ class RunKey:
     @property
     def digest(self) -> str:
         p = self.provenance
-        identity = [self.solver, self.solver_version, sorted(self.params.items()), p.dataset, p.map,
-                    p.scen_type, p.scen, p.seed, p.agents, float(self.time_limit), self.solver_seed]  # fmt: skip
+        identity = [
+            *(self.solver, self.solver_version, sorted(self.params.items())),
+            *(p.dataset, p.map, p.scen_type, p.scen, p.seed, p.agents),
+            *(float(self.time_limit), self.solver_seed),
+        ]
         return hashlib.sha256(json.dumps(identity, default=str).encode()).hexdigest()[:32]
 
 
@@ -155,11 +171,48 @@ class ResultStore:
     def get(self, key: RunKey) -> sqlite3.Row | None:
         return self.db.execute("SELECT * FROM runs WHERE run_key = ?", (key.digest,)).fetchone()
 
-    def record(self, key: RunKey, central: bool, memory_limit_mb: int | None, result: RunResult,
-               metrics: dict[str, Any]) -> sqlite3.Row:  # fmt: skip
-        """Write one run in its own transaction (replacing an earlier one with the same key)."""
+    def columns(self) -> list[str]:
+        """The columns of the runs table: the core ones and every figure recorded so far."""
+        return [row[1] for row in self.db.execute("PRAGMA table_info(runs)")]
+
+    def record(
+        self,
+        key: RunKey,
+        central: bool,
+        memory_limit_mb: int | None,
+        result: RunResult,
+        metrics: dict[str, Any],
+        figures: tuple[Statistic, ...] = (),
+    ) -> sqlite3.Row:
+        """Write one run in its own transaction (replacing an earlier one with the
+        same key). ``metrics`` are the meters' figures, kept whole as JSON; each
+        declared in ``figures`` also gets a column (a breakdown as JSON text)."""
+        values = self._core_values(key, central, memory_limit_mb, result, metrics)
+        declared = figure_columns(figures)
+        for name, figure in declared.items():
+            value = metrics.get(name)
+            values[name] = json.dumps(value, sort_keys=True) if figure.breakdown and value is not None else value
+        with self.db:
+            self.db.execute("BEGIN IMMEDIATE")
+            present = set(self.columns())
+            for name in declared:
+                if name not in present:
+                    self.db.execute(f'ALTER TABLE runs ADD COLUMN "{name}"')
+            names = list(values)
+            marks = ", ".join("?" for _ in names)
+            quoted = ", ".join(f'"{n}"' for n in names)
+            self.db.execute("DELETE FROM runs WHERE run_key = ?", (key.digest,))
+            self.db.execute(f"INSERT INTO runs ({quoted}) VALUES ({marks})", [values[n] for n in names])
+        row = self.get(key)
+        assert row is not None
+        return row
+
+    @staticmethod
+    def _core_values(
+        key: RunKey, central: bool, memory_limit_mb: int | None, result: RunResult, metrics: dict[str, Any]
+    ) -> dict[str, Any]:
         p = key.provenance
-        values = {
+        return {
             "run_key": key.digest,
             "solver": key.solver,
             "solver_version": key.solver_version,
@@ -178,11 +231,6 @@ class ResultStore:
             "status": result.status,
             "makespan": result.makespan,
             "sum_of_costs": result.sum_of_costs,
-            "information_units": metrics.get("information_units"),
-            "iu_by_kind": json.dumps(metrics.get("iu_by_kind", {}), sort_keys=True),
-            "iu_per_agent_mean": metrics.get("iu_per_agent_mean"),
-            "iu_per_agent_max": metrics.get("iu_per_agent_max"),
-            "iu_exposed_max": metrics.get("iu_exposed_max"),
             "runtime_s": result.runtime_s,
             "peak_memory_mb": result.peak_memory_mb,
             "error": result.error or None,
@@ -194,14 +242,6 @@ class ResultStore:
             "recorded_at": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
             "host": socket.gethostname(),
         }
-        marks = ", ".join("?" for _ in NAMES)
-        with self.db:
-            self.db.execute("BEGIN IMMEDIATE")
-            self.db.execute("DELETE FROM runs WHERE run_key = ?", (key.digest,))
-            self.db.execute(f"INSERT INTO runs ({', '.join(NAMES)}) VALUES ({marks})", [values[n] for n in NAMES])
-        row = self.get(key)
-        assert row is not None
-        return row
 
     def runs(self) -> Iterator[sqlite3.Row]:
         yield from self.db.execute("SELECT * FROM runs ORDER BY id")

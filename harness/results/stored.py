@@ -7,11 +7,11 @@ import sqlite3
 from dataclasses import dataclass
 from pathlib import Path
 
-from . import plugins
-from .errors import HarnessError
-from .interfaces import Dataset
-from .ledger import InformationLedger
-from .model import Instance
+from .. import plugins
+from ..errors import HarnessError
+from ..interfaces import Dataset
+from ..ledger import InformationLedger
+from ..model import Instance
 from .store import ResultStore, unpack_ledger, unpack_paths
 
 

@@ -13,56 +13,60 @@ from typing import Any
 
 from rich.table import Table as RichTable
 
-from .tables import HIGHER_IS_BETTER, Table
+from ..interfaces import Better
+from .tables import PAPER_METRICS, Table
 
-ARROW = {"SR": "↑", "MS": "↓", "SOC": "↓", "IU": "↓", "runtime": "↓"}
-LATEX_ARROW = {"SR": r"$\uparrow$", "MS": r"$\downarrow$", "SOC": r"$\downarrow$", "IU": r"$\downarrow$",
-               "runtime": r"$\downarrow$"}  # fmt: skip
-DIGITS = {"SR": 0, "MS": 1, "SOC": 1, "IU": 1, "runtime": 2}
+LATEX_ARROW = {Better.HIGHER: r"$\uparrow$", Better.LOWER: r"$\downarrow$"}
 
 
 def columns(table: Table) -> list[tuple[str, str, str]]:
     """``(method, metric, part)``; part is ``value``, ``paper`` or ``diff``."""
     out = []
     for method in table.methods:
-        for metric in table.metrics:
+        for metric in table.labels:
             out.append((method, metric, "value"))
-            if table.paper and metric in ("SR", "MS", "IU"):
+            if table.paper and metric in PAPER_METRICS:
                 out.extend([(method, metric, "paper"), (method, metric, "diff")])
     return out
 
 
-def _number(value: float | None, metric: str) -> str:
-    return "-" if value is None else f"{value:.{DIGITS[metric]}f}"
+def _number(table: Table, value: float | None, metric: str) -> str:
+    return "-" if value is None else f"{value:.{table.metric(metric).digits}f}"
+
+
+def ratio(value: float) -> str:
+    """A relative value with three significant figures (``0.00162x``, ``23.4x``, ``2400x``)."""
+    return f"{value:.0f}x" if abs(value) >= 1000 else f"{value:#.3g}".rstrip(".") + "x"
 
 
 def cell_text(table: Table, row: tuple[str, ...], method: str, metric: str, part: str, pm: str = "±") -> str:
-    measured = table.cells.get((row, method), {}).get(metric)
+    measured = table.value(row, method, metric)
     published = table.paper.get((row, method), {}).get(metric)
     if part == "paper":
-        return _number(published, metric)
+        return _number(table, published, metric)
     if part == "diff":
         if measured is None or measured.mean is None or published is None:
             return "-"
-        return f"{measured.mean - published:+.{DIGITS[metric]}f}"
+        return f"{measured.mean - published:+.{table.metric(metric).digits}f}"
     if measured is None or measured.mean is None:
         return "-"
     if metric == "IU" and table.relative_to and method != table.relative_to:
-        reference = table.cells.get((row, table.relative_to), {}).get("IU")
+        reference = table.value(row, table.relative_to, "IU")
         if reference is None or not reference.mean:
             return "-"
-        text = f"{measured.mean / reference.mean:.1f}x"
+        text = ratio(measured.mean / reference.mean)
         if table.spread and measured.spread is not None:
-            text += f" {pm} {measured.spread / reference.mean:.1f}x"  # in units of the reference, like the value
+            text += f" {pm} {ratio(measured.spread / reference.mean)}"  # in units of the reference, like the value
         return text
-    text = _number(measured.mean, metric)
+    text = _number(table, measured.mean, metric)
     if table.spread and measured.spread is not None:
-        text += f" {pm} {measured.spread:.{DIGITS[metric]}f}"
+        text += f" {pm} {measured.spread:.{table.metric(metric).digits}f}"
     return text
 
 
-def _heading(method: str, metric: str, part: str, arrows: dict[str, str]) -> str:
-    name = {"value": metric + arrows[metric], "paper": f"{metric} paper", "diff": f"{metric} Δ"}[part]
+def _heading(table: Table, method: str, metric: str, part: str, arrows: bool = True) -> str:
+    arrow = table.metric(metric).arrow if arrows else ""
+    name = {"value": metric + arrow, "paper": f"{metric} paper", "diff": f"{metric} Δ"}[part]
     return f"{method} {name}"
 
 
@@ -85,14 +89,14 @@ def to_rich(table: Table, title: str) -> RichTable:
     for label in _labels(table):
         out.add_column(label, no_wrap=True)
     for method, metric, part in columns(table):
-        out.add_column(_heading(method, metric, part, ARROW), justify="right")
+        out.add_column(_heading(table, method, metric, part), justify="right")
     for row in table.rows:
         out.add_row(*row, *_marked(table, row, "[bold]", "[/bold]"))
     return out
 
 
 def to_markdown(table: Table) -> str:
-    head = [*_labels(table), *(_heading(m, k, p, ARROW) for m, k, p in columns(table))]
+    head = [*_labels(table), *(_heading(table, m, k, p) for m, k, p in columns(table))]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for row in table.rows:
         lines.append("| " + " | ".join([*row, *_marked(table, row, "**", "**")]) + " |")
@@ -102,14 +106,16 @@ def to_markdown(table: Table) -> str:
 def to_csv(table: Table) -> str:
     buffer = io.StringIO()
     writer = csv.writer(buffer, lineterminator="\n")
-    writer.writerow([*_labels(table), *(_heading(m, k, p, {k: "" for k in ARROW}) for m, k, p in columns(table))])
+    writer.writerow([*_labels(table), *(_heading(table, m, k, p, arrows=False) for m, k, p in columns(table))])
     for row in table.rows:
         writer.writerow([*row, *(cell_text(table, row, m, k, p, pm="+-") for m, k, p in columns(table))])
     return buffer.getvalue()
 
 
-LATEX_SPECIAL = {"\\": r"\textbackslash{}", "&": r"\&", "%": r"\%", "_": r"\_", "#": r"\#", "$": r"\$",
-                 "{": r"\{", "}": r"\}", "~": r"\textasciitilde{}", "^": r"\textasciicircum{}"}  # fmt: skip
+LATEX_SPECIAL = {
+    **{"\\": r"\textbackslash{}", "&": r"\&", "%": r"\%", "_": r"\_", "#": r"\#", "$": r"\$"},
+    **{"{": r"\{", "}": r"\}", "~": r"\textasciitilde{}", "^": r"\textasciicircum{}"},
+}
 
 
 def _latex_escape(text: str) -> str:
@@ -129,7 +135,11 @@ def to_latex(table: Table, caption: str = "") -> str:
         first = keys + 1 + i * per_method
         rules.append(rf"\cmidrule(lr){{{first}-{first + per_method - 1}}}")
     lines.append(" ".join(rules))
-    names = {"value": lambda k: k + LATEX_ARROW[k], "paper": lambda k: f"{k} (paper)", "diff": lambda k: rf"{k} $\Delta$"}
+    names = {
+        "value": lambda k: _latex_escape(k) + LATEX_ARROW[table.metric(k).better],
+        "paper": lambda k: f"{_latex_escape(k)} (paper)",
+        "diff": lambda k: rf"{_latex_escape(k)} $\Delta$",
+    }
     heads = [_latex_escape(label) for label in _labels(table)] + [names[p](k) for _, k, p in cols]
     lines.append(" & ".join(heads) + r" \\")
     lines.append(r"\midrule")
@@ -158,19 +168,25 @@ def to_json(table: Table) -> str:
         methods: dict[str, Any] = {}
         for method in table.methods:
             values: dict[str, Any] = {}
-            for metric in table.metrics:
-                measured = table.cells.get((row, method), {}).get(metric)
+            for metric in table.labels:
+                measured = table.value(row, method, metric)
                 values[metric] = {
                     "mean": measured.mean if measured else None,
                     "spread": measured.spread if measured else None,
                     "n": measured.n if measured else 0,
                     "best": method in table.best(row, metric),
                 }
-                if table.paper and metric in ("SR", "MS", "IU"):
+                if table.paper and metric in PAPER_METRICS:
                     values[metric]["paper"] = table.paper.get((row, method), {}).get(metric)
             methods[method] = values
         entry["methods"] = methods
         rows.append(entry)
-    meta = {"by": list(table.by), "metrics": list(table.metrics), "methods": table.methods,
-            "higher_is_better": sorted(HIGHER_IS_BETTER), "spread": table.spread, "relative_to": table.relative_to}  # fmt: skip
+    meta = {
+        "by": list(table.by),
+        "metrics": list(table.labels),
+        "methods": table.methods,
+        "higher_is_better": sorted(m.label for m in table.metrics if m.better is Better.HIGHER),
+        "spread": table.spread,
+        "relative_to": table.relative_to,
+    }
     return json.dumps({**meta, "rows": rows}, indent=2) + "\n"

@@ -1,0 +1,9 @@
+"""Everything that reads or writes results: the SQLite store (``store``), runs
+brought back with their instance, solution and ledger (``stored``), the pandas
+frame every summary aggregates through (``frame``), what plugins declare about
+their numbers (``declarations``), tables (``tables``, ``render``), the run
+summary (``summary``), figures (``plots``), animations (``animate``) and
+solution file formats (``formats``).
+
+For notebooks: ``harness.read_results(path)`` (``frame.read_results``).
+"""

@@ -1,0 +1,126 @@
+"""Stored runs as a pandas DataFrame: the one path every table, figure and
+summary aggregates through, and what notebooks read (``harness.read_results``).
+
+One row per run. Columns:
+
+- the run's key and outcome: ``id``, ``solver``, ``solver_version``,
+  ``method`` (the solver's name, plus the parameters that differ between its
+  stored configurations: ``icmapf[tiers=static]``), ``dataset``, ``map``,
+  ``scen_type``, ``scen``, ``seed``, ``agents``, ``solver_seed``,
+  ``time_limit``, ``memory_limit_mb``, ``central``, ``status``, ``solved``,
+  ``makespan``, ``sum_of_costs``, ``runtime_s``, ``peak_memory_mb``,
+  ``error``, ``violations`` (a list), ``harness_version``, ``recorded_at``,
+  ``host``;
+- every meter figure under its own name (``information_units``), a breakdown
+  as one column per key under its prefix (``iu.static-cells``: one column per
+  IU kind, 0 where a measured run had none of that kind);
+- ``param.NAME`` for every solver parameter and ``stat.NAME`` for every solver
+  statistic (``stat.NAME.KEY`` for a breakdown).
+
+``paths=True`` adds ``paths``, each run's decoded solution (None if unsolved).
+"""
+
+from __future__ import annotations
+
+import json
+import sqlite3
+from collections.abc import Iterable
+from pathlib import Path
+from typing import Any
+
+import pandas as pd
+
+from .store import unpack_paths
+
+KEY_COLUMNS = (
+    *("id", "solver", "solver_version", "dataset", "map", "scen_type", "scen", "seed", "agents", "solver_seed"),
+    *("time_limit", "memory_limit_mb", "central", "status", "makespan", "sum_of_costs", "runtime_s"),
+    *("peak_memory_mb", "error", "harness_version", "recorded_at", "host", "run_key"),
+)
+NULLABLE_INTEGERS = ("scen", "seed", "memory_limit_mb", "makespan", "sum_of_costs")
+
+
+def read_results(path: str | Path, paths: bool = False) -> pd.DataFrame:
+    """Every run of the results file at ``path``, one row each (see the module docstring)."""
+    from .stored import open_results
+
+    with open_results(str(path)) as store:
+        return frame(store.runs(), paths=paths)
+
+
+def frame(rows: Iterable[sqlite3.Row], paths: bool = False) -> pd.DataFrame:
+    """Stored rows as the results frame."""
+    records = [_flatten(row, paths) for row in rows]
+    table = pd.DataFrame.from_records(records) if records else pd.DataFrame(columns=[*KEY_COLUMNS, "solved"])
+    _zero_absent_breakdowns(table, records)
+    for column in NULLABLE_INTEGERS:
+        if column in table:
+            table[column] = table[column].astype("Int64")
+    if len(table):
+        table.insert(2, "method", method_names(table))
+        return table.drop(columns="_params")
+    table["method"] = pd.Series(dtype=object)
+    return table
+
+
+def _flatten(row: sqlite3.Row, with_paths: bool) -> dict[str, Any]:
+    record: dict[str, Any] = {name: row[name] for name in KEY_COLUMNS}
+    record["central"] = bool(record["central"])
+    record["solved"] = record["status"] == "solved"
+    record["violations"] = json.loads(row["violations"]) if row["violations"] else []
+    for name, value in _figures(row).items():
+        record.update(_spread_out(name, value))
+    params = json.loads(row["params"])
+    record["_params"] = json.dumps(params, sort_keys=True)
+    for name, value in params.items():
+        record[f"param.{name}"] = value
+    for name, value in json.loads(row["stats"] or "{}").items():
+        record.update(_spread_out(f"stat.{name}", value))
+    if with_paths:
+        record["paths"] = unpack_paths(row["solution"])
+    return record
+
+
+def _figures(row: sqlite3.Row) -> dict[str, Any]:
+    """The meters' figures of one run, under their frame names (a breakdown
+    under its declared prefix)."""
+    from .declarations import prefix_of
+
+    figures = json.loads(row["metrics"] or "{}")
+    return {(prefix_of(name) if isinstance(value, dict) else name): value for name, value in figures.items()}
+
+
+def _spread_out(name: str, value: Any) -> dict[str, Any]:
+    if isinstance(value, dict):
+        return {f"{name}.{key}": inner for key, inner in value.items()}
+    return {name: value}
+
+
+def _zero_absent_breakdowns(table: pd.DataFrame, records: list[dict[str, Any]]) -> None:
+    """A measured run without a key of a breakdown had none of it: 0, not NaN."""
+    from .declarations import breakdown_prefixes
+
+    for prefix in breakdown_prefixes():
+        columns = [c for c in table.columns if c.startswith(prefix + ".")]
+        if not columns:
+            continue
+        measured = pd.Series([any(k.startswith(prefix + ".") for k in r) for r in records], index=table.index)
+        for column in columns:
+            table.loc[measured & table[column].isna(), column] = 0
+
+
+def method_names(table: pd.DataFrame) -> pd.Series:
+    """Each run's method: its solver's name, plus ``[k=v,...]`` for the parameters
+    that differ between that solver's stored configurations."""
+    names = pd.Series(table["solver"], index=table.index, dtype=object)
+    for solver, runs in table.groupby("solver", sort=False):
+        configs = [json.loads(text) for text in dict.fromkeys(runs["_params"])]
+        if len(configs) < 2:
+            continue
+        keys = sorted({k for c in configs for k in c})
+        varying = [k for k in keys if len({json.dumps(c.get(k)) for c in configs}) > 1]
+        for text, members in runs.groupby("_params", sort=False):
+            params = json.loads(str(text))
+            suffix = ",".join(f"{k}={params.get(k)}" for k in varying)
+            names.loc[members.index] = f"{solver}[{suffix}]"
+    return names
