@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import time
 from abc import ABC, abstractmethod
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from enum import Enum
 from typing import Any, ClassVar, Literal
@@ -266,6 +266,11 @@ class Dataset(Plugin):
 
     description: ClassVar[str] = ""
     default_map: ClassVar[str]
+
+    def __init__(self, notify: Callable[[str], None] = print) -> None:
+        #: Where the dataset reports progress (downloads, generated instances): one line per call.
+        self.notify = notify
+
     #: Agent counts ``harness run`` uses when ``--agents`` is not given.
     default_agents: ClassVar[str] = "10:30:10"
 

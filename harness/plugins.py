@@ -102,7 +102,7 @@ class Kind(Generic[P]):
     it, so a new kind is one ``Kind`` here (and its hook in ``hookspecs``).
     """
 
-    def __init__(self, name: str, hook: str, base: type[P]) -> None:
+    def __init__(self, name: str, hook: str, base: type) -> None:
         self.name, self.hook, self.base = name, hook, base
 
     def registered(self) -> dict[str, tuple[type[P], str]]:
@@ -153,11 +153,11 @@ class Kind(Generic[P]):
         return cls
 
 
-SOLVERS = Kind("solver", "register_solvers", Solver)
-METERS = Kind("meter", "register_meters", Meter)
-EXECUTORS = Kind("executor", "register_executors", Executor)
-DATASETS = Kind("dataset", "register_datasets", Dataset)
-PLANNERS = Kind("planner", "register_planners", Planner)
+SOLVERS: Kind[Solver] = Kind("solver", "register_solvers", Solver)
+METERS: Kind[Meter] = Kind("meter", "register_meters", Meter)
+EXECUTORS: Kind[Executor] = Kind("executor", "register_executors", Executor)
+DATASETS: Kind[Dataset] = Kind("dataset", "register_datasets", Dataset)
+PLANNERS: Kind[Planner] = Kind("planner", "register_planners", Planner)
 KINDS: tuple[Kind[Any], ...] = (SOLVERS, METERS, EXECUTORS, DATASETS, PLANNERS)
 
 

@@ -7,24 +7,12 @@ import shutil
 from pathlib import Path
 
 import pytest
-from click.testing import CliRunner
 
-from harness.cli import build
 from harness.results.formats import write_visualizer
+from harness.testing.fixtures import harness, user_error
 
 RUN_10_50 = ["run", "--solver", "pp", "--dataset", "movingai", "--map", "random-32-32-20", "--scen", "1",
              "--agents", "10:50:10"]  # fmt: skip
-
-
-def harness(*args: str):  # type: ignore[no-untyped-def]
-    return CliRunner().invoke(build(), list(args), catch_exceptions=False)
-
-
-def user_error(result, line: str) -> None:  # type: ignore[no-untyped-def]
-    assert result.exit_code == 2, result.output
-    assert result.stderr.splitlines()[-1] == f"Error: {line}"
-    assert "Traceback" not in result.stderr and "Error" not in "".join(result.stderr.splitlines()[:-1])
-    assert result.stdout == ""
 
 
 def test_run_prints_the_table_then_json_reuses_every_run(movingai, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
@@ -61,14 +49,19 @@ def test_generated_instances_on_the_builtin_dataset(tmp_path: Path) -> None:
     "args, line",
     [
         (["--solver", "nope"], "unknown solver 'nope' (available: cbs, icmapf, pp)"),
-        (["--solver", "pp", "--map", "nowhere"], "unknown map 'nowhere' in dataset movingai (available: den312d, "
-         "empty-16-16, random-32-32-20, random-64-64-20, room-32-32-4, warehouse-10-20-10-2-1)"),
+        (
+            ["--solver", "pp", "--map", "nowhere"],
+            "unknown map 'nowhere' in dataset movingai (available: den312d, "
+            "empty-16-16, random-32-32-20, random-64-64-20, room-32-32-4, warehouse-10-20-10-2-1)",
+        ),
         (["--solver", "pp", "--agents", "10:x"], "--agents '10:x': expected a list like 10,20,30 or 10:100:10"),
         (["--solver", "pp", "--param", "colour=red"], "solver pp: unknown parameter 'colour' (known: order, restarts)"),
         (["--solver", "pp", "--param", "restarts=many"], "--param restarts=many: expected an integer"),
         (["--solver", "pp", "--dataset", "nope"], "unknown dataset 'nope' (available: builtin, movingai)"),
-        (["--solver", "pp", "--map", "den312d", "--scen", "1"],
-         "map den312d has no random scenario 1 (available: none: use --instances N --seed S)"),
+        (
+            ["--solver", "pp", "--map", "den312d", "--scen", "1"],
+            "map den312d has no random scenario 1 (available: none: use --instances N --seed S)",
+        ),
     ],
 )
 def test_run_user_errors_are_one_line_and_exit_2(movingai, tmp_path: Path, args: list[str], line: str) -> None:  # type: ignore[no-untyped-def]
@@ -109,7 +102,9 @@ def test_debug_variable_shows_the_traceback(monkeypatch: pytest.MonkeyPatch) -> 
 # --- validate -------------------------------------------------------------------
 
 CORRIDOR_MAP = "type octile\nheight 2\nwidth 5\nmap\n.....\n@@.@@\n"
-CORRIDOR_SCEN = "version 1\n0\tc.map\t5\t2\t0\t0\t4\t0\t4\n0\tc.map\t5\t2\t4\t0\t0\t0\t4\n0\tc.map\t5\t2\t2\t1\t2\t0\t1\n"
+CORRIDOR_SCEN = (
+    "version 1\n0\tc.map\t5\t2\t0\t0\t4\t0\t4\n0\tc.map\t5\t2\t4\t0\t0\t0\t4\n0\tc.map\t5\t2\t2\t1\t2\t0\t1\n"
+)
 
 
 @pytest.fixture
@@ -120,7 +115,9 @@ def corridor(tmp_path: Path) -> Path:
 
 
 def check(folder: Path, agents: int, steps: list[str]):  # type: ignore[no-untyped-def]
-    (folder / "s.txt").write_text("agents=%d\nsolution=\n" % agents + "".join(f"{t}:{s}\n" for t, s in enumerate(steps)))
+    (folder / "s.txt").write_text(
+        "agents=%d\nsolution=\n" % agents + "".join(f"{t}:{s}\n" for t, s in enumerate(steps))
+    )
     return harness("validate", "--map", str(folder / "c.map"), "--scen", str(folder / "c.scen"),
                    "--agents", str(agents), "--solution", str(folder / "s.txt"))  # fmt: skip
 

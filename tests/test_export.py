@@ -8,12 +8,11 @@ import json
 from pathlib import Path
 
 import pytest
-from harness.testing.fixtures import run_into
-from test_cli import harness, user_error
 
-from harness.results.formats import read_tracker_plan, read_visualizer, tracker_plan
 from harness.model import position
+from harness.results.formats import read_tracker_plan, read_visualizer, tracker_plan
 from harness.results.store import ResultStore, unpack_paths
+from harness.testing.fixtures import harness, run_into, user_error
 from harness.validate import validate
 
 
@@ -43,7 +42,10 @@ def test_visualizer_export_round_trips(results: Path, tmp_path: Path) -> None:
         if paths is None:
             continue
         out = tmp_path / f"{run_id}.txt"
-        assert harness("export", str(results), "--run", str(run_id), "--format", "visualizer", "--out", str(out)).exit_code == 0
+        assert (
+            harness("export", str(results), "--run", str(run_id), "--format", "visualizer", "--out", str(out)).exit_code
+            == 0
+        )
         back = read_visualizer(out)
         horizon = max(len(p) for p in paths)
         assert back == [[position(p, t) for t in range(horizon)] for p in paths]  # finished agents padded
@@ -51,14 +53,18 @@ def test_visualizer_export_round_trips(results: Path, tmp_path: Path) -> None:
         assert header["agents"] == str(len(paths)) and header["map_file"] == "random-32-32-20.map"
     folder = tmp_path / "all"
     done = harness("export", str(results), "--all", "--format", "visualizer", "--out", str(folder))
-    assert done.exit_code == 0 and len(list(folder.glob("run-*.txt"))) == sum(p is not None for p in stored(results).values())
+    assert done.exit_code == 0 and len(list(folder.glob("run-*.txt"))) == sum(
+        p is not None for p in stored(results).values()
+    )
 
 
 @pytest.mark.parametrize("rle", [False, True])
 def test_tracker_export_round_trips(results: Path, movingai, rle: bool) -> None:  # type: ignore[no-untyped-def]
     args = ["export", str(results), "--all", "--format", "tracker"] + (["--rle"] if rle else [])
     rows = list(csv.DictReader(io.StringIO(harness(*args).stdout)))
-    assert rows and all(set(r) == {"map_name", "scen_type", "type_id", "agents", "solution_cost", "solution_plan"} for r in rows)
+    assert rows and all(
+        set(r) == {"map_name", "scen_type", "type_id", "agents", "solution_cost", "solution_plan"} for r in rows
+    )
     for row in rows:
         inst = movingai.scenario(row["map_name"], row["scen_type"], int(row["type_id"]), int(row["agents"]))
         plans = row["solution_plan"].split("\n")
@@ -76,6 +82,11 @@ def test_tracker_refuses_generated_instances_and_json_carries_paths(results: Pat
     lines = harness("export", str(results), "--all", "--format", "json").stdout.splitlines()
     records = [json.loads(line) for line in lines]
     assert {r["id"] for r in records} == ids
-    assert all(r["paths"] == ([list(map(list, p)) for p in stored(results)[r["id"]]] if r["paths"] else None) for r in records)
+    assert all(
+        r["paths"] == ([list(map(list, p)) for p in stored(results)[r["id"]]] if r["paths"] else None) for r in records
+    )
     user_error(harness("export", str(results), "--format", "json"), "give --run ID or --all")
-    user_error(harness("export", str(results), "--run", "999", "--format", "json"), f"--run 999: no run with this id in {results}")
+    user_error(
+        harness("export", str(results), "--run", "999", "--format", "json"),
+        f"--run 999: no run with this id in {results}",
+    )

@@ -7,11 +7,10 @@ from pathlib import Path
 
 import pytest
 from PIL import Image
-from harness.testing.fixtures import run_into
-from test_cli import harness, user_error
 
 from harness.model import position
 from harness.results.store import ResultStore, unpack_ledger, unpack_paths
+from harness.testing.fixtures import harness, run_into, user_error
 
 SVG = "{http://www.w3.org/2000/svg}"
 
@@ -37,7 +36,9 @@ def test_plots_are_viewable_images_with_labelled_axes(results: Path, tmp_path: P
     text = "".join(ElementTree.parse(tmp_path / "results.svg").getroot().itertext())
     for label in ("success rate (%)", "makespan (timesteps)", "information units (log)", "runtime (s)", "icmapf", "pp"):
         assert label in text
-    assert "conflicts resolved per instance" in "".join(ElementTree.parse(tmp_path / "strategy-usage.svg").getroot().itertext())
+    assert "conflicts resolved per instance" in "".join(
+        ElementTree.parse(tmp_path / "strategy-usage.svg").getroot().itertext()
+    )
 
 
 def _icmapf_run(results: Path):  # type: ignore[no-untyped-def]
@@ -85,7 +86,10 @@ def test_missing_extras_are_one_line(results: Path, tmp_path: Path, monkeypatch)
 
     monkeypatch.setitem(sys.modules, "matplotlib", None)  # as if the plot extra were not installed
     monkeypatch.setitem(sys.modules, "PIL", None)
-    user_error(harness("plot", str(results), "--out", str(tmp_path)), "plots need the plot extra: pip install 'mapf-harness[plot]'")
+    user_error(
+        harness("plot", str(results), "--out", str(tmp_path)),
+        "plots need the plot extra: pip install 'mapf-harness[plot]'",
+    )
     user_error(harness("show", str(results), "--run", "1", "--out", str(tmp_path / "a.gif")),
                "GIF animations need Pillow: pip install 'mapf-harness[plot]' (or write .svg)")  # fmt: skip
     monkeypatch.setitem(sys.modules, "distributed", None)

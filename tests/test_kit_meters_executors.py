@@ -3,10 +3,9 @@
 from __future__ import annotations
 
 import pytest
-from harness.testing import grid, instance
 
 from harness import InformationLedger, Instance, SolveContext, Solver, SolverOutput
-from harness.testing import ConformanceError, executor_checks, solver_checks
+from harness.testing import ConformanceError, executor_checks, grid, instance, solver_checks
 from harness_dryrun import DryRun
 from harness_ledger import LedgerMeter
 
@@ -146,3 +145,24 @@ def test_the_kit_catches_an_executor_that_misses_collisions() -> None:
     checks["blind:executes_a_valid_plan"]()
     with pytest.raises(ConformanceError, match="executed a swap of two robots without complaint"):
         checks["blind:refuses_a_collision"]()
+
+
+def test_the_kit_runs_with_each_parameter_set_and_rejects_unknown_keywords() -> None:
+    import made_up
+
+    from harness.errors import HarnessError
+    from harness.testing.pytest_plugin import checks_for
+
+    names = [c.name for c in checks_for({"solver": made_up.Careless, "params": [{}, {"careless": True}]})]
+    assert "careless:valid_on_small_instances" in names and "careless[careless=True]:valid_on_small_instances" in names
+    careful, careless = (solver_checks(made_up.Careless, params) for params in ({}, {"careless": True}))
+    for check in careful:
+        check()
+    with pytest.raises(ConformanceError, match="careless on cross"):
+        next(c for c in careless if c.name.endswith("valid_on_small_instances"))()
+    with pytest.raises(pytest.UsageError, match="unknown keyword 'parms'"):
+        checks_for({"solver": made_up.Careless, "parms": {"careless": True}})
+    with pytest.raises(pytest.UsageError, match="params= goes with solver="):
+        checks_for({"meter": made_up.Hops, "params": {}})
+    with pytest.raises(HarnessError, match="unknown parameter 'carefree'"):
+        checks_for({"solver": made_up.Careless, "params": {"carefree": 1}})

@@ -103,7 +103,7 @@ def test_register_datasets(registered, tmp_path: Path) -> None:  # type: ignore[
 
 
 def test_register_planners(registered) -> None:  # type: ignore[no-untyped-def]
-    from harness import PlanRequest, Planner
+    from harness import Planner, PlanRequest
     from harness_icmapf import ICMAPF
 
     calls: list[PlanRequest] = []
@@ -143,8 +143,11 @@ def test_duplicate_and_missing_names_are_refused(registered) -> None:  # type: i
 
     registered(misbehaving, "misbehaving")
     registered(SimpleNamespace(register_solvers=hookimpl(lambda register: register(Impostor))), "impostor")
-    with pytest.raises(HarnessError, match=r"solver name 'chaos' is registered twice: misbehaving.Chaos and "
-                                           r"test_plugins.test_duplicate_and_missing_names_are_refused.<locals>.Impostor"):
+    with pytest.raises(
+        HarnessError,
+        match=r"solver name 'chaos' is registered twice: misbehaving.Chaos and "
+        r"test_plugins.test_duplicate_and_missing_names_are_refused.<locals>.Impostor",
+    ):
         plugins.SOLVERS.all()
     plugins.unregister_plugin("impostor")
     registered(SimpleNamespace(register_solvers=hookimpl(lambda register: register(misbehaving.Nameless))), "anon")

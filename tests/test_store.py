@@ -8,12 +8,12 @@ import sys
 from pathlib import Path
 
 import pytest
-from harness.testing.fixtures import kill_after_finished
 
 from harness import plugins
 from harness.campaign import run_all
 from harness.errors import HarnessError
 from harness.results.store import FORMAT_VERSION, ResultStore, unpack_ledger, unpack_paths
+from harness.testing.fixtures import kill_after_finished
 from harness.validate import validate
 
 
@@ -98,7 +98,12 @@ def test_a_ledger_stored_before_disclosure_times_still_loads() -> None:
     old = {"agents": np.array([3]), "kinds": np.array(["occupancy"]), "heads": np.array([[1, 0, 2]], dtype=np.int32),
            "items": np.array([[0, 4, 5, -1], [2, 4, 6, 7]], dtype=np.int32)}  # fmt: skip
     (disclosure,) = InformationLedger.from_arrays(old)
-    assert (disclosure.recipient, disclosure.kind, disclosure.at, disclosure.information_units) == (1, "occupancy", -1, 2)
+    assert (disclosure.recipient, disclosure.kind, disclosure.at, disclosure.information_units) == (
+        1,
+        "occupancy",
+        -1,
+        2,
+    )
     ledger = InformationLedger(3)
     ledger.disclose(2, "occupancy", [(0, 1, 1, -1)], at=9)
     assert [d.at for d in InformationLedger.from_arrays(ledger.to_arrays())] == [9]

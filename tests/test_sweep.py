@@ -12,12 +12,11 @@ import time
 from pathlib import Path
 
 import pytest
-from harness.testing.fixtures import kill_after_finished
-from test_cli import harness, user_error
 
 from harness.errors import HarnessError
 from harness.experiment import jobs, load
 from harness.results.store import ResultStore
+from harness.testing.fixtures import harness, kill_after_finished, user_error
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -62,19 +61,26 @@ def test_an_experiment_expands_to_its_runs(movingai, tmp_path: Path) -> None:  #
 @pytest.mark.parametrize(
     "change, message",
     [
-        (("time_limit = 10\n[[solvers]]", "time_limit = 'soon'\n[[solvers]]"),
-         "solvers[0].time_limit: must be a positive number of seconds, got 'soon'"),
-        (('agents = [5, 10]', 'agents = [5, "x"]'),
-         "instances[0].agents: must be a list of integers or a range like '10:100:10', got [5, 'x']"),
-        (('agents = [5, 10]', 'agents = "10:5"'),
-         "instances[0].agents: expected a list like 10,20,30 or 10:100:10"),
-        (('scenarios = "1:2"', 'scenarios = "1:2"\nwhoops = 3'),
-         "instances[0].whoops: unknown field (known: agents, generate, map, scen_type, scenarios, seed)"),
+        (
+            ("time_limit = 10\n[[solvers]]", "time_limit = 'soon'\n[[solvers]]"),
+            "solvers[0].time_limit: must be a positive number of seconds, got 'soon'",
+        ),
+        (
+            ("agents = [5, 10]", 'agents = [5, "x"]'),
+            "instances[0].agents: must be a list of integers or a range like '10:100:10', got [5, 'x']",
+        ),
+        (("agents = [5, 10]", 'agents = "10:5"'), "instances[0].agents: expected a list like 10,20,30 or 10:100:10"),
+        (
+            ('scenarios = "1:2"', 'scenarios = "1:2"\nwhoops = 3'),
+            "instances[0].whoops: unknown field (known: agents, generate, map, scen_type, scenarios, seed)",
+        ),
         (('label = "CBS"', 'label = "pp"'), "solvers: two entries are labelled 'pp'; give each a distinct label"),
-        (('max_agents = 5', 'max_agents = 0'), "solvers[1].max_agents: must be an integer of at least 1, got 0"),
-        (('scenarios = "1:2"', 'scenarios = "1:2"\ngenerate = 3'),
-         "instances[0].generate: give either scenarios or generate, not both"),
-        (('[[instances]]', 'x = [[[instances]]'), "not valid TOML"),
+        (("max_agents = 5", "max_agents = 0"), "solvers[1].max_agents: must be an integer of at least 1, got 0"),
+        (
+            ('scenarios = "1:2"', 'scenarios = "1:2"\ngenerate = 3'),
+            "instances[0].generate: give either scenarios or generate, not both",
+        ),
+        (("[[instances]]", "x = [[[instances]]"), "not valid TOML"),
     ],
 )
 def test_a_bad_field_is_named_with_its_file(tmp_path: Path, change, message) -> None:  # type: ignore[no-untyped-def]

@@ -12,14 +12,14 @@ from pathlib import Path
 
 import pandas as pd
 import pytest
-from test_cli import harness, user_error
 
 from harness import read_results
 from harness.model import Provenance
 from harness.results.render import to_latex
-from harness.runner import RunResult
 from harness.results.store import ResultStore, RunKey
 from harness.results.tables import build, paper_reference
+from harness.runner import RunResult
+from harness.testing.fixtures import harness, user_error
 
 # (solver, params, map, agents, scen, status, makespan, IU, runtime)
 RUNS = [
@@ -138,7 +138,9 @@ def test_compare_paper_puts_published_numbers_beside_ours(results: Path) -> None
     grouped = build(runs(results), groups="10-20", metrics=("MS",), compare_paper=True)
     assert math.isclose(grouped.paper[(("random-32-32-20", "10-20"), "icmapf")]["MS"], (50.5 + 56.0) / 2)
     md = harness("table", str(results), "--compare", "paper", "--metrics", "SR", "--solvers", "cbs", "--format", "md")
-    assert md.stdout.splitlines()[3].startswith("| random-32-32-20 | 20 | **50** | 100 | -50 | - | 100 | - |")  # SCRIMP: published only
+    assert md.stdout.splitlines()[3].startswith(
+        "| random-32-32-20 | 20 | **50** | 100 | -50 | - | 100 | - |"
+    )  # SCRIMP: published only
 
 
 def test_bad_choices_are_one_line(results: Path, tmp_path: Path) -> None:
@@ -146,6 +148,8 @@ def test_bad_choices_are_one_line(results: Path, tmp_path: Path) -> None:
     user_error(harness("table", str(results), "--metrics", "SR,speed"),
                "--metrics: unknown metric 'speed' (known: SR, MS, SOC, runtime, IU, IU/agent, IU max, exposed max, "
                "disclosures, and solver statistics: harness plugins NAME)")  # fmt: skip
-    user_error(harness("table", str(results), "--solvers", "lacam"), "--solvers: lacam not in the results (there: cbs, icmapf)")
+    user_error(
+        harness("table", str(results), "--solvers", "lacam"), "--solvers: lacam not in the results (there: cbs, icmapf)"
+    )
     user_error(harness("table", str(results), "--group", "10-30,20-40"), "--group '10-30,20-40': 20-40 overlaps 10-30")
     user_error(harness("table", str(results), "--by", "scen"), "--by scen: each field must be 'map' or 'agents'")

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import sqlite3
 import sys
 
 import click
@@ -12,6 +13,7 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 from .. import plugins
 from ..campaign import run_all
 from ..errors import HarnessError
+from ..model import Instance
 from ..results.frame import frame
 from ..results.store import ResultStore
 from ..results.summary import run_json, summary_table
@@ -122,7 +124,7 @@ class _Progress:
         if self.bar:
             self.bar.stop()
 
-    def event(self, kind: str, instance, row) -> None:  # type: ignore[no-untyped-def]
+    def event(self, kind: str, instance: Instance, row: sqlite3.Row | None) -> None:
         label = instance.provenance.label
         if kind == "started":
             if self.bar:
@@ -134,6 +136,7 @@ class _Progress:
         if self.bar:
             self.bar.advance(self.task)
             return
+        assert row is not None  # skipped and finished runs have their row
         if kind == "skipped":
             print(f"Skipped {label}: already recorded ({row['status']})", file=sys.stderr, flush=True)
         else:

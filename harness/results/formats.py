@@ -38,11 +38,11 @@ def read_visualizer(path: str | Path) -> list[list[tuple[int, int]]]:
             raise HarnessError(f"{path}:{number}: timestep {t}, expected {expected_t}")
         cells = []
         position_in_line = 0
-        for cell in _CELL.finditer(rest):
-            if cell.start() != position_in_line:
+        for found in _CELL.finditer(rest):
+            if found.start() != position_in_line:
                 break
-            cells.append((int(cell[2]), int(cell[1])))
-            position_in_line = cell.end()
+            cells.append((int(found[2]), int(found[1])))
+            position_in_line = found.end()
         if position_in_line != len(rest) or not cells:
             raise HarnessError(f"{path}:{number}: cannot read the cell list {rest!r}")
         if columns is None:

@@ -13,7 +13,7 @@ keeps its colour in every figure.
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import pandas as pd
 
@@ -67,14 +67,15 @@ def _results_figure(
     plt: Any,
 ) -> list[Path]:
     maps = sorted(set(frame["map"]))
-    stats = aggregate(frame, ["map", "method", "agents"], chosen, "std")
+    series = _per_map_and_method(aggregate(frame, ["map", "method", "agents"], chosen, "std"))
     size = (4.2 * len(chosen), 3.2 * len(maps))
     figure, axes = plt.subplots(len(maps), len(chosen), figsize=size, squeeze=False)
     for row, map_name in enumerate(maps):
         for col, m in enumerate(chosen):
             ax = axes[row][col]
             for name in methods:
-                _draw_series(ax, frame, stats, map_name, name, m, colour[name], style[name])
+                if (map_name, name) in series:
+                    _draw_series(ax, series[(map_name, name)], m, name, colour[name], style[name])
             _label_panel(ax, map_name, m)
     handles = [plt.Line2D([], [], color=colour[m], linestyle=style[m], marker="o", label=m) for m in methods]
     figure.legend(handles=handles, loc="upper center", ncol=len(methods), frameon=False)
@@ -82,18 +83,19 @@ def _results_figure(
     return _save(figure, out / "results", plt)
 
 
-def _draw_series(
-    ax: Any, frame: pd.DataFrame, stats: pd.DataFrame, map_name: str, name: str, m: Metric, colour: Any, style: str
-) -> None:
-    """One method's line and band on one panel."""
-    if (map_name, name) not in stats.index.droplevel("agents"):
-        return
-    part = stats.loc[(map_name, name)].sort_index()
+def _per_map_and_method(stats: pd.DataFrame) -> dict[tuple[str, str], pd.DataFrame]:
+    """Aggregates indexed by (first, second, agents) as one frame per (first, second), indexed by agents."""
+    return {
+        cast(tuple[str, str], key): part.droplevel([0, 1]).sort_index() for key, part in stats.groupby(level=[0, 1])
+    }
+
+
+def _draw_series(ax: Any, part: pd.DataFrame, m: Metric, name: str, colour: Any, style: str) -> None:
+    """One method's line and band on one panel (``part``: its aggregates by agent count)."""
     mean, spread = part[(m.label, "mean")], part[(m.label, "spread")].fillna(0.0)
-    if m is SR:
-        runs = frame[(frame["map"] == map_name) & (frame["method"] == name)].groupby("agents").size()
+    if m is SR:  # a 95 % interval of the proportion, over all runs
         p = mean / 100.0
-        spread = 100 * 1.96 * (p * (1 - p) / runs.reindex(part.index)).pow(0.5)
+        spread = 100 * 1.96 * (p * (1 - p) / part[(m.label, "n")]).pow(0.5)
     keep = mean.notna() & ((mean > 0) if m.log else True)
     xs, ys, spread = list(part.index[keep]), mean[keep], spread[keep]
     if not xs:
@@ -126,7 +128,7 @@ def _breakdown_figure(
     keys = [*statistic.order, *(k for k in present if k not in statistic.order)]
     columns = {f"{prefix}{k}": frame[f"{prefix}{k}"] if f"{prefix}{k}" in frame else 0 for k in keys}
     filled = pd.DataFrame(columns, index=frame.index).fillna(0)
-    means = filled.groupby([frame["method"], frame["map"], frame["agents"]]).mean()
+    means = _per_map_and_method(filled.groupby([frame["method"], frame["map"], frame["agents"]]).mean())
     maps = sorted(set(frame["map"]))
     solvers = sorted(set(frame["method"]))
     size = (4.2 * len(maps), 3.4 * len(solvers))
@@ -135,8 +137,8 @@ def _breakdown_figure(
     for i, solver in enumerate(solvers):
         for j, map_name in enumerate(maps):
             ax = axes[i][j]
-            if (solver, map_name) in means.index.droplevel("agents"):
-                part = means.loc[(solver, map_name)].sort_index()
+            if (solver, map_name) in means:
+                part = means[(solver, map_name)]
                 labels = [str(n) for n in part.index]
                 bottom = [0.0] * len(labels)
                 for k, key in enumerate(keys):

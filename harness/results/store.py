@@ -115,7 +115,7 @@ def pack_ledger(ledger: InformationLedger | None) -> bytes | None:
     if ledger is None:
         return None
     buffer = io.BytesIO()
-    np.savez_compressed(buffer, **ledger.to_arrays())
+    np.savez_compressed(buffer, **ledger.to_arrays())  # type: ignore[arg-type]  # numpy's stub reads **kwds as allow_pickle
     return buffer.getvalue()
 
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import json
 import sqlite3
-from typing import Any
+from typing import Any, cast
 
 import pandas as pd
 from rich.table import Table
@@ -29,7 +29,8 @@ def summary_table(frame: pd.DataFrame, title: str) -> Table:
     for heading in ("map", "agents", "runs", *(headings.get(m.label, m.label) for m in chosen)):
         out.add_column(heading, justify="left" if heading == "map" else "right", no_wrap=True)
     runs = frame.groupby(["map", "agents"]).size()
-    for (map_name, agents), row in stats.iterrows():
+    for key, row in stats.iterrows():
+        map_name, agents = cast(tuple[str, int], key)
         cells = [_number(row[(m.label, "mean")], m.digits if m.label == "runtime" else 1) for m in chosen]
         out.add_row(str(map_name), str(agents), str(runs[(map_name, agents)]), *cells)
     return out

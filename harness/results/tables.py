@@ -15,7 +15,7 @@ import csv
 import math
 from dataclasses import dataclass, field
 from importlib import resources
-from typing import Any
+from typing import Any, cast
 
 import pandas as pd
 
@@ -62,8 +62,8 @@ class Table:
         key = (*row, method)
         if key not in self.stats.index:
             return None
-        mean, spread, n = (self.stats.at[key, (label, part)] for part in ("mean", "spread", "n"))
-        return Value(None if pd.isna(mean) else float(mean), None if pd.isna(spread) else float(spread), int(n))
+        mean, spread, n = (_number(self.stats.at[key, (label, part)]) for part in ("mean", "spread", "n"))
+        return Value(mean, spread, int(n or 0))
 
     def best(self, row: tuple[str, ...], label: str) -> set[str]:
         """Methods with the best value of ``label`` in ``row`` (ties all count)."""
@@ -79,11 +79,15 @@ class Table:
         return {m for m, v in present.items() if math.isclose(v, target)}
 
 
+def _number(value: Any) -> float | None:
+    return None if pd.isna(value) else float(value)
+
+
 def parse_groups(text: str | None) -> list[tuple[int, int]]:
     """``10-30,40-60,100`` -> inclusive agent ranges."""
     if not text:
         return []
-    groups = []
+    groups: list[tuple[int, int]] = []
     for part in text.split(","):
         low, _, high = part.strip().partition("-")
         try:
@@ -212,7 +216,7 @@ def _attach_paper(table: Table, frame: pd.DataFrame, ranges: list[tuple[int, int
             table.methods.append(label)
         means = {m: _published_mean(published[m.lower()]) for m in PAPER_METRICS}
         for method in measured or [label]:
-            table.paper[(tuple(row), method)] = means
+            table.paper[(cast(tuple[str, ...], row), method)] = means
 
 
 def _published_mean(column: pd.Series) -> float | None:

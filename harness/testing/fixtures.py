@@ -30,7 +30,16 @@ ROOT = Path(__file__).resolve().parents[2]
 MIRROR = Path(os.environ.get("HARNESS_TEST_MIRROR", ROOT.parent / "shared" / "datasets" / "movingai")).resolve()
 os.environ["HARNESS_MOVINGAI_URL"] = MIRROR.as_uri()
 
-__all__ = ["data_dir", "kill_after_finished", "mirror", "movingai", "pytest_sessionfinish", "run_into"]
+__all__ = [
+    "data_dir",
+    "harness",
+    "kill_after_finished",
+    "mirror",
+    "movingai",
+    "pytest_sessionfinish",
+    "run_into",
+    "user_error",
+]
 
 
 @pytest.fixture(scope="session")
@@ -46,7 +55,7 @@ def movingai(mirror: Path) -> Any:
     """The movingai dataset, fetched once from the mirror through the normal code path."""
     from harness import plugins
 
-    dataset = plugins.DATASETS.get("movingai")(notify=lambda line: None)  # type: ignore[call-arg]  # movingai's own option
+    dataset: Any = plugins.DATASETS.get("movingai")(notify=lambda line: None)
     if not dataset.fetched:
         dataset.fetch()
     return dataset
@@ -88,3 +97,24 @@ def run_into(out: object, solvers: tuple[str, ...], *args: str) -> None:
         command = ["run", "--solver", solver, *args, "--out", str(out)]
         done = CliRunner().invoke(build(), command, catch_exceptions=False)
         assert done.exit_code == 0, done.output
+
+
+def harness(*args: str) -> Any:
+    """``harness ARGS`` in this process (click's runner); the result has
+    ``exit_code``, ``stdout`` and ``stderr``."""
+    from click.testing import CliRunner
+
+    from harness.cli import build
+
+    return CliRunner().invoke(build(), list(args), catch_exceptions=False)
+
+
+def user_error(result: Any, line: str, prefix: bool = False) -> None:
+    """Check the harness's contract for a user's mistake: exit 2, nothing on
+    stdout, no traceback, and ``Error: LINE`` as the last line of stderr
+    (``prefix``: the line starts with ``LINE``)."""
+    assert result.exit_code == 2, result.output
+    last = result.stderr.splitlines()[-1]
+    assert last.startswith(f"Error: {line}") if prefix else last == f"Error: {line}", last
+    assert "Traceback" not in result.stderr and "Error" not in "".join(result.stderr.splitlines()[:-1])
+    assert result.stdout == ""

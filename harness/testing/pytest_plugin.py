@@ -37,7 +37,8 @@ def _parameter_sets(value: Any) -> list[dict[str, Any]]:
     raise pytest.UsageError(f"harness_kit params={value!r}: expected a dict or a non-empty list of dicts")
 
 
-def _checks(kwargs: dict[str, Any]) -> list[Check]:
+def checks_for(kwargs: dict[str, Any]) -> list[Check]:
+    """The checks a ``harness_kit(**kwargs)`` mark asks for; a usage error for anything else."""
     unknown = sorted(set(kwargs) - KEYWORDS)
     if unknown:
         raise pytest.UsageError(f"harness_kit: unknown keyword {unknown[0]!r} (known: {', '.join(sorted(KEYWORDS))})")
@@ -63,7 +64,7 @@ def pytest_generate_tests(metafunc: pytest.Metafunc) -> None:
     for marker in metafunc.definition.iter_markers("harness_kit"):
         if marker.args:
             raise pytest.UsageError("harness_kit takes keywords: harness_kit(solver=MySolver)")
-        checks += _checks(dict(marker.kwargs))
+        checks += checks_for(dict(marker.kwargs))
     if not checks:
         raise pytest.UsageError(f"{metafunc.function.__name__}: harness_check needs a harness_kit(...) mark")
     metafunc.parametrize("harness_check", checks, ids=[c.name for c in checks])
