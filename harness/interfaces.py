@@ -8,6 +8,7 @@ everything else keeps working.
 
 from __future__ import annotations
 
+import sys
 import time
 from abc import ABC, abstractmethod
 from collections.abc import Callable, Sequence
@@ -267,7 +268,7 @@ class Dataset(Plugin):
     description: ClassVar[str] = ""
     default_map: ClassVar[str]
 
-    def __init__(self, notify: Callable[[str], None] = print) -> None:
+    def __init__(self, notify: Callable[[str], None] = lambda line: print(line, file=sys.stderr)) -> None:
         #: Where the dataset reports progress (downloads, generated instances): one line per call.
         self.notify = notify
 
