@@ -94,9 +94,10 @@ class Statistic:
     column per key, ``PREFIX.KEY``, and ``order`` is the order figures show its
     keys in (keys not listed follow, sorted). ``label`` is the short heading
     tables and plots use (``--metrics LABEL``); ``log`` draws it on a log
-    scale. A solver statistic that is a breakdown with a ``figure`` name gets
-    a stacked-bar figure of that name from ``harness plot`` (IC-MAPF's repair
-    tiers: ``strategy-usage``).
+    scale, and ``axis`` (default: ``help``) is its axis title. A solver
+    statistic that is a breakdown with a ``figure`` name gets a stacked-bar
+    figure of that name from ``harness plot`` (IC-MAPF's repair tiers:
+    ``strategy-usage``).
     """
 
     name: str
@@ -108,6 +109,7 @@ class Statistic:
     order: tuple[str, ...] = ()
     log: bool = False
     figure: str | None = None
+    axis: str | None = None
 
     @property
     def heading(self) -> str:

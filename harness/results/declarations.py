@@ -91,7 +91,7 @@ def metrics() -> dict[str, Metric]:
 
 
 def _metric(declared: Statistic, column: str, over: Over) -> Metric:
-    return Metric(declared.heading, column, declared.help, declared.better, over, log=declared.log)
+    return Metric(declared.heading, column, declared.axis or declared.help, declared.better, over, log=declared.log)
 
 
 def metric(label: str) -> Metric:

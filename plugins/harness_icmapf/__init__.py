@@ -2,77 +2,121 @@
 and sends minimal alerts, escalating through tiered repairs (yield, static,
 dynamic, local joint) and deferral only as far as each conflict needs.
 
-See ``README.md`` in this folder for the parameters and where the defaults come from.
+The method of "Towards Information-Optimized Multi-Agent Path Finding: A Hybrid
+Framework with Reduced Inter-Agent Information Sharing" (Muppasani, Dey, Patel,
+Srivastava, Narayanan, 2026). See ``README.md`` in this folder for the
+parameters and where the defaults come from.
 """
 
 from __future__ import annotations
 
-from typing import Callable
+from collections.abc import Callable
+from typing import Any
 
-from harness import Instance, Parameter, Planner, SolveContext, Solver, SolverOutput, hookimpl, plugins
+from harness import Instance, Parameter, Planner, SolveContext, Solver, SolverOutput, Statistic, hookimpl, plugins
 from harness.errors import HarnessError
 from harness.instances import obvious_infeasibility
 from harness.search import DeadlineExceeded
 
-from .coordinator import TIERS, Coordinator, Settings
+from .coordinator import Coordinator
 from .planner import SpaceTimeAStar
+from .settings import Policy, Reentry, Settings
+from .tiers import TIER_ORDER, TIERS, Tier
 
 __version__ = "0.1.0"
+__all__ = ["ICMAPF", "TIER_ORDER", "TIERS", "Settings", "SpaceTimeAStar", "Tier"]
 
 
 class ICMAPF(Solver):
     name = "icmapf"
     version = __version__
     parameters = {
-        "policy": Parameter("ffc", "S3 agent selection: fewest future collisions, farthest from goal, or random",
-                            choices=("ffc", "farthest", "random")),
-        "rewind": Parameter(2, "r: timesteps before the conflict the repair window starts"),
-        "window": Parameter(2, "timesteps after the conflict the window ends (the sub-goal t_{j+r})"),
-        "lookahead": Parameter(1, "timesteps past a repair that re-simulation checks, and sub-paths reach"),
-        "parking_radius": Parameter(2, "S4.0: moves to the farthest parking cell considered (paper: 1 to 3)"),
-        "max_wait": Parameter(8, "S4.0: longest wait at a parking cell"),
-        "static_rounds": Parameter(3, "S4.1: rounds of adding the cells a candidate still collides on"),
-        "dynamic_rounds": Parameter(3, "S4.2: rounds of sharing sub-paths of the agents a candidate still hits"),
-        "joint_agents": Parameter(3, "S4.3: most agents planned jointly"),
-        "joint_window": Parameter(4, "S4.3: half-width of the joint window, in timesteps"),
-        "joint_margin": Parameter(2, "S4.3: cells around the members' window positions the joint planner may use"),
-        "joint_budget": Parameter(100, "S4.3: most other-agent states a joint window may be given; above it, skipped"),
-        "joint_expansions": Parameter(20000, "S4.3: joint A* expansion budget"),
-        "repairs_per_agent": Parameter(60, "repairs one agent may make per phase before it is deferred"),
-        "phases": Parameter(3, "phases: deferred agents are reintroduced in the next one, limits relaxed"),
-        "tiers": Parameter("yield,static,dynamic,joint", "tiers in the order tried (a subset may be given)"),
+        "policy": Parameter(
+            Policy.FEWEST_FUTURE_COLLISIONS.value,
+            "S3 agent selection: fewest future collisions, farthest from goal, or random",
+            choices=tuple(p.value for p in Policy),
+        ),
+        "rewind": Parameter(2, "r: timesteps before the conflict the repair window starts", minimum=0),
+        "window": Parameter(2, "timesteps after the conflict the window ends (the sub-goal t_{j+r})", minimum=0),
+        "lookahead": Parameter(1, "timesteps past a repair that re-simulation checks, and sub-paths reach", minimum=0),
+        "parking_radius": Parameter(
+            2, "S4.0: moves to the farthest parking cell considered (paper: 1 to 3)", minimum=0
+        ),
+        "max_wait": Parameter(8, "S4.0: longest wait at a parking cell", minimum=0),
+        "static_rounds": Parameter(3, "S4.1: rounds of adding the cells a candidate still collides on", minimum=1),
+        "dynamic_rounds": Parameter(
+            3, "S4.2: rounds of sharing sub-paths of the agents a candidate still hits", minimum=1
+        ),
+        "joint_agents": Parameter(3, "S4.3: most agents planned jointly", minimum=2),
+        "joint_window": Parameter(4, "S4.3: half-width of the joint window, in timesteps", minimum=1),
+        "joint_margin": Parameter(
+            2, "S4.3: cells around the members' window positions the joint planner may use", minimum=0
+        ),
+        "joint_budget": Parameter(
+            100, "S4.3: most other-agent states a joint window may be given; above it, skipped", minimum=0
+        ),
+        "joint_expansions": Parameter(20000, "S4.3: joint A* expansion budget", minimum=1),
+        "repairs_per_agent": Parameter(60, "repairs one agent may make per phase before it is deferred", minimum=1),
+        "phases": Parameter(3, "phases: deferred agents are reintroduced in the next one, limits relaxed", minimum=1),
+        "tiers": Parameter(",".join(TIER_ORDER), "tiers in the order tried (a subset may be given)"),
         "try_other": Parameter(True, "if every tier fails for the selected agent, try them for the other one"),
-        "reenter": Parameter("start", "deferred agents re-enter at time 0 ('start') or once the others are done ('after')",
-                             choices=("start", "after")),
+        "reenter": Parameter(
+            Reentry.AT_START.value,
+            "deferred agents re-enter at time 0 ('start') or once the others are done ('after')",
+            choices=tuple(r.value for r in Reentry),
+        ),
         "planner": Parameter("st-astar", "single-agent planner used by S1 and S4 (see `harness plugins`)"),
     }
+    statistics = (
+        Statistic(
+            "resolved_by_tier",
+            "conflicts resolved per instance, by repair tier",
+            label="resolved",
+            breakdown=True,
+            order=TIER_ORDER,
+            figure="strategy-usage",
+        ),
+        Statistic(
+            "attempts_by_tier",
+            "repair attempts per instance (one tier tried for one agent), by repair tier",
+            label="attempts",
+            breakdown=True,
+            order=TIER_ORDER,
+        ),
+        Statistic("deferred", "agents deferred (parked at their start until the next phase)"),
+        Statistic("phases", "phases run (each reintroduces the agents deferred in the one before)"),
+        Statistic("repairs", "repairs committed"),
+        Statistic("iterations", "conflicts taken up (one repair or one deferral each)"),
+        Statistic("initial_conflicts", "conflicts among the plans the agents made alone (S1)"),
+    )
 
-    def settings(self) -> Settings:
-        p = self.params
-        tiers = tuple(t.strip() for t in p["tiers"].split(",") if t.strip())
-        unknown = [t for t in tiers if t not in TIERS]
-        if unknown or not tiers:
-            raise HarnessError(f"--param tiers={p['tiers']}: tiers are {', '.join(TIERS)}")
-        return Settings(p["policy"], p["rewind"], p["window"], p["parking_radius"], p["max_wait"],
-                        p["static_rounds"], p["dynamic_rounds"], p["joint_agents"], p["joint_window"], p["joint_expansions"],
-                        p["repairs_per_agent"], p["phases"], tiers, p["try_other"], p["reenter"], p["lookahead"],
-                        p["joint_margin"], p["joint_budget"])  # fmt: skip
+    def __init__(self, **params: Any) -> None:
+        super().__init__(**params)
+        self.settings = Settings.from_params(self.params)
+        self.planner = _planner_class(self.params["planner"])
 
     def solve(self, instance: Instance, context: SolveContext) -> SolverOutput:
         proof = obvious_infeasibility(instance)
         if proof:
             return SolverOutput("infeasible", message=proof)
-        planner: Planner = plugins.PLANNERS.get(self.params["planner"])()
-        coordinator = Coordinator(instance, planner, context.ledger, self.settings(), context.seed,
-                                  context.deadline, context.stats)  # fmt: skip
+        coordinator = Coordinator(
+            instance, self.planner(), context.ledger, self.settings, context.seed, context.deadline, context.stats
+        )
         try:
             paths = coordinator.solve()
         except DeadlineExceeded:
             return SolverOutput("timeout", message="deadline passed while resolving conflicts")
         if paths is None:
-            return SolverOutput("unsolved", message=f"{len(coordinator.deferred)} agents still deferred after "
-                                                    f"{context.stats['phases']} phases")  # fmt: skip
+            deferred, phases = len(coordinator.deferred), context.stats["phases"]
+            return SolverOutput("unsolved", message=f"{deferred} agents still deferred after {phases} phases")
         return SolverOutput.solved(paths)
+
+
+def _planner_class(name: str) -> type[Planner]:
+    try:
+        return plugins.PLANNERS.get(name)
+    except HarnessError as error:
+        raise HarnessError(f"--param planner={name}: {error}") from None
 
 
 @hookimpl

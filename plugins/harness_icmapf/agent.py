@@ -11,9 +11,8 @@ from __future__ import annotations
 from collections import deque
 from dataclasses import dataclass, field
 
-from harness import Disclosure, PlanRequest, Planner
+from harness import Disclosure, Planner, PlanRequest
 from harness.model import Cell, GridMap
-
 from harness.search.conflicts import at, rest_time
 
 
@@ -38,7 +37,6 @@ class Alert:
     """What the coordinator tells an agent about one conflict: when to rewind to,
     how far the window reaches, and the disclosures that come with it."""
 
-    conflict_time: int
     rewind_to: int  # t_{j-r}
     window_end: int  # t_{j+r}
     to_goal: bool = False  # replan to the goal instead of back to the own plan at window_end
@@ -74,8 +72,10 @@ class Agent:
         forbidden: tuple[tuple[Cell, int, int | None], ...] = ()
         if alert.static is not None:
             # A cell's own time, when it has one, says until when to avoid it.
-            forbidden = tuple(((r, c), t0, None if alert.forever else (t if t >= 0 else alert.window_end))
-                              for r, c, t in alert.static.cells())  # fmt: skip
+            forbidden = tuple(
+                ((r, c), t0, None if alert.forever else (t if t >= 0 else alert.window_end))
+                for r, c, t in alert.static.cells()
+            )
         moving = tuple(tuple(((r, c), t) for r, c, t in d.cells()) for d in alert.dynamic)
         request = PlanRequest(start, t0, target, park=to_goal, forbidden=forbidden, moving=moving)
         segment = self.planner.plan(v.grid, request, deadline)
@@ -101,10 +101,7 @@ class Agent:
             if here == origin:
                 routes.append([origin])  # hold position: let the others pass first
             else:
-                route = [here]
-                while parent[route[-1]] is not None:
-                    route.append(parent[route[-1]])  # type: ignore[arg-type]
-                routes.append(route[::-1])
+                routes.append(_route_to(parent, here))
             if hops == radius:
                 continue
             for there in v.grid.neighbors[v.grid.index(here)]:
@@ -120,3 +117,13 @@ class Agent:
         prefix = [at(v.plan, t) for t in range(t0)]
         detour = route + [route[-1]] * wait + route[-2::-1]
         return prefix + detour + v.plan[t0 + 1 :]
+
+
+def _route_to(parent: dict[Cell, Cell | None], cell: Cell) -> list[Cell]:
+    """The breadth-first route from the origin (whose parent is None) to ``cell``."""
+    route = [cell]
+    step = parent[cell]
+    while step is not None:
+        route.append(step)
+        step = parent[step]
+    return route[::-1]

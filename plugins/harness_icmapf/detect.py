@@ -4,7 +4,7 @@ agents never see it."""
 
 from __future__ import annotations
 
-from typing import Sequence
+from collections.abc import Sequence
 
 from harness.model import Cell
 from harness.search.conflicts import Conflict, at, detect, rest_time
@@ -46,32 +46,25 @@ class Occupancy:
         self.paths[agent] = list(path)
         self._add(agent, self.paths[agent])
 
-    def clashes(self, agent: int, path: Sequence[Cell], first: int, last: int,
-                ignore: frozenset[int] = frozenset()) -> set[int]:  # fmt: skip
-        """Agents (other than ``agent`` and ``ignore``) that ``path`` collides with
-        at a timestep in ``first..last``."""
-        return {other for _, _, other in self.collisions(agent, path, first, last, ignore)}
+    def clashes(self, agent: int, path: Sequence[Cell], first: int, last: int) -> set[int]:
+        """Other agents that ``path`` collides with at a timestep in ``first..last``."""
+        return {other for _, _, other in self.collisions(agent, path, first, last)}
 
-    def collisions(self, agent: int, path: Sequence[Cell], first: int, last: int,
-                   ignore: frozenset[int] = frozenset()) -> list[tuple[int, Cell, int]]:  # fmt: skip
+    def collisions(self, agent: int, path: Sequence[Cell], first: int, last: int) -> list[tuple[int, Cell, int]]:
         """``(t, cell, other)`` for every collision of ``path`` in ``first..last``
         (for a swap, the cell ``path`` moves into)."""
         found: list[tuple[int, Cell, int]] = []
-        skip = ignore | {agent}
         rest = rest_time(path)
         for t in range(first, last + 1):
             cell = at(path, t)
             for other in self.cells.get((cell, t), ()):
-                if other not in skip:
+                if other != agent:
                     found.append((t, cell, other))
             parked = self.resting.get(cell)
-            if parked is not None and parked[0] not in skip and t >= parked[1]:
+            if parked is not None and parked[0] != agent and t >= parked[1]:
                 found.append((t, cell, parked[0]))
             if t < rest and path[t + 1] != cell:
                 for other in self.moves.get((t, path[t + 1], cell), ()):
-                    if other not in skip:
+                    if other != agent:
                         found.append((t, path[t + 1], other))
         return found
-
-    def position(self, agent: int, t: int) -> Cell:
-        return at(self.paths[agent], t)

@@ -6,10 +6,12 @@ from __future__ import annotations
 import heapq
 import itertools
 import time
-from typing import Sequence
+from collections.abc import Sequence
 
 from harness.model import Cell, GridMap
 from harness.search import DeadlineExceeded, ReservationTable, distance_table
+
+Node = tuple[int, tuple[int, ...]]  # (timestep, every member's cell index)
 
 
 def joint_astar(
@@ -32,7 +34,8 @@ def joint_astar(
     heuristics = [distance_table(grid, g) for g in targets]
     if any(h[s] < 0 for h, s in zip(heuristics, source)):
         return None
-    vertex, edge, forever = table._vertex, table._edge, table._forever  # noqa: SLF001  (same library)
+    # The reservation table's own sets, read directly: this is the hot loop, and the table is the same library's.
+    vertex, edge, forever = table._vertex, table._edge, table._forever
     neighbors = grid.neighbors
     infinity = 1 << 60
 
@@ -43,15 +46,12 @@ def joint_astar(
     pairs = [(a, b) for a in range(size) for b in range(a + 1, size)]
     counter = itertools.count()
     heap = [(start_time + h(source), next(counter), start_time, source)]
-    parent: dict[tuple[int, tuple[int, ...]], tuple[int, tuple[int, ...]] | None] = {(start_time, source): None}
+    parent: dict[Node, Node | None] = {(start_time, source): None}
     expansions = 0
     while heap:
         _, _, t, state = heapq.heappop(heap)
         if state == goal:
-            chain = [(t, state)]
-            while parent[chain[-1]] is not None:
-                chain.append(parent[chain[-1]])  # type: ignore[arg-type]
-            chain.reverse()
+            chain = _chain(parent, (t, state))
             return [[divmod(s[k], width) for _, s in chain] for k in range(len(starts))]
         expansions += 1
         if expansions > max_expansions:
@@ -88,3 +88,14 @@ def joint_astar(
                 parent[key] = (t, state)
                 heapq.heappush(heap, (f, next(counter), nt, combo))
     return None
+
+
+def _chain(parent: dict[Node, Node | None], node: Node) -> list[Node]:
+    """The nodes from the start to ``node``, following ``parent``."""
+    chain = [node]
+    step = parent[node]
+    while step is not None:
+        chain.append(step)
+        step = parent[step]
+    chain.reverse()
+    return chain

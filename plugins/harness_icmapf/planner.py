@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
-from typing import Sequence
+from collections.abc import Sequence
 
-from harness import PlanRequest, Planner
+from harness import Planner, PlanRequest
 from harness.model import Cell, GridMap
 from harness.search import ReservationTable, space_time_astar
+
+Box = tuple[int, int, int, int]  # row0, col0, row1, col1, inclusive
 
 
 def reservations(grid: GridMap, request: PlanRequest) -> ReservationTable:
@@ -32,12 +34,14 @@ def reserve_subpaths(table: ReservationTable, subpaths: Sequence[Sequence[tuple[
                     table.block_edge(cell, before, t - 1)  # no swapping with it
 
 
-def region_cells(grid: GridMap, region: tuple[int, int, int, int] | None) -> set[int] | None:
-    if region is None:
-        return None
-    r0, c0, r1, c1 = region
-    return {r * grid.width + c for r in range(max(r0, 0), min(r1, grid.height - 1) + 1)
-            for c in range(max(c0, 0), min(c1, grid.width - 1) + 1)}  # fmt: skip
+def box_cells(grid: GridMap, box: Box) -> set[int]:
+    """Indices of the map's cells inside ``box`` (clipped to the map)."""
+    r0, c0, r1, c1 = box
+    return {
+        r * grid.width + c
+        for r in range(max(r0, 0), min(r1, grid.height - 1) + 1)
+        for c in range(max(c0, 0), min(c1, grid.width - 1) + 1)
+    }
 
 
 class SpaceTimeAStar(Planner):
@@ -49,10 +53,17 @@ class SpaceTimeAStar(Planner):
 
     def plan(self, grid: GridMap, request: PlanRequest, deadline: float | None) -> list[Cell] | None:
         return space_time_astar(
-            grid, request.start, request.target, reservations(grid, request), start_time=request.start_time,
-            park=request.park, max_time=request.max_time, deadline=deadline,
-            allowed=region_cells(grid, request.region), salt=_salt(request),
-        )  # fmt: skip
+            grid,
+            request.start,
+            request.target,
+            reservations(grid, request),
+            start_time=request.start_time,
+            park=request.park,
+            max_time=request.max_time,
+            deadline=deadline,
+            allowed=None if request.region is None else box_cells(grid, request.region),
+            salt=_salt(request),
+        )
 
 
 def _salt(request: PlanRequest) -> int:

@@ -22,7 +22,11 @@ class LedgerMeter(Meter):
     name = "ledger"
     figures = (
         Statistic(
-            "information_units", "Information Units received, summed over agents (the paper's IU)", label="IU", log=True
+            "information_units",
+            "Information Units received, summed over agents (the paper's IU)",
+            label="IU",
+            log=True,
+            axis="information units",
         ),
         Statistic("iu_by_kind", "IU by disclosure kind", breakdown=True, prefix="iu"),
         Statistic("iu_per_agent_mean", "mean IU one agent received", label="IU/agent"),

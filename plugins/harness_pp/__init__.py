@@ -4,18 +4,28 @@ under a new random order.
 
 Each agent receives the higher-priority paths as reservations, one IU per
 (cell, timestep) of another agent: that is what a centralized method consumes.
+See ``README.md`` in this folder.
 """
 
 from __future__ import annotations
 
 import random
-from typing import Callable
+from collections.abc import Callable
+from enum import Enum
+from typing import Any
 
-from harness import Instance, Parameter, SolveContext, Solver, SolverOutput, hookimpl
+from harness import Instance, Parameter, SolveContext, Solver, SolverOutput, Statistic, hookimpl
 from harness.instances import obvious_infeasibility
 from harness.search import DeadlineExceeded, distance_table, plan_in_order
 
 __version__ = "0.1.0"
+
+
+class FirstOrder(Enum):
+    """The priority order tried first (later ones are random shuffles of it)."""
+
+    INDEX = "index"  # scenario order
+    DISTANCE = "distance"  # longest shortest path first
 
 
 class PrioritizedPlanning(Solver):
@@ -23,23 +33,28 @@ class PrioritizedPlanning(Solver):
     version = __version__
     central = True
     parameters = {
-        "restarts": Parameter(100, "new random orders tried after the first order fails"),
+        "restarts": Parameter(100, "new random orders tried after the first order fails", minimum=0),
         "order": Parameter(
-            "index",
+            FirstOrder.INDEX.value,
             "first order: 'index' (scenario order) or 'distance' (longest shortest path first)",
-            choices=("index", "distance"),
+            choices=tuple(o.value for o in FirstOrder),
         ),
     }
+    statistics = (
+        Statistic("attempts", "priority orders tried (the first one included)"),
+        Statistic("restarts", "orders that failed, each followed by a new random order if any are left"),
+    )
+
+    def __init__(self, **params: Any) -> None:
+        super().__init__(**params)
+        self.first_order = FirstOrder(self.params["order"])
 
     def solve(self, instance: Instance, context: SolveContext) -> SolverOutput:
-        grid, starts, goals = instance.grid, instance.starts, instance.goals
         proof = obvious_infeasibility(instance)
         if proof:
             return SolverOutput("infeasible", message=proof)
-        order = list(range(instance.agents))
-        if self.params["order"] == "distance":
-            lengths = [distance_table(grid, g)[grid.index(s)] for s, g in zip(starts, goals)]
-            order.sort(key=lambda a: -lengths[a])
+        grid, starts, goals = instance.grid, instance.starts, instance.goals
+        order = self._first(instance)
         rng = random.Random(context.seed)
         context.stats.update(restarts=0, attempts=0)
         try:
@@ -53,6 +68,15 @@ class PrioritizedPlanning(Solver):
         except DeadlineExceeded:
             return SolverOutput("timeout", message=f"deadline passed after {context.stats['restarts']} restarts")
         return SolverOutput("unsolved", message=f"no order of {self.params['restarts'] + 1} tried worked")
+
+    def _first(self, instance: Instance) -> list[int]:
+        """The first priority order (agent indices, highest priority first)."""
+        order = list(range(instance.agents))
+        if self.first_order is FirstOrder.DISTANCE:
+            grid = instance.grid
+            lengths = [distance_table(grid, g)[grid.index(s)] for s, g in zip(instance.starts, instance.goals)]
+            order.sort(key=lambda a: -lengths[a])
+        return order
 
 
 @hookimpl

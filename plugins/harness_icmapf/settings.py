@@ -1,0 +1,58 @@
+"""The coordinator's settings, built by field name from the solver's parameters."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, fields
+from enum import Enum
+from typing import Any
+
+from .tiers import Tier, parse_tiers
+
+
+class Policy(Enum):
+    """S3: which of the conflicting agents replans."""
+
+    FEWEST_FUTURE_COLLISIONS = "ffc"
+    FARTHEST_FROM_GOAL = "farthest"
+    RANDOM = "random"
+
+
+class Reentry(Enum):
+    """When deferred agents re-enter in the next phase."""
+
+    AT_START = "start"  # from time 0, planned against the settled plans
+    AFTER_OTHERS = "after"  # once every other agent has come to rest
+
+
+@dataclass(frozen=True)
+class Settings:
+    policy: Policy
+    rewind: int
+    window: int
+    lookahead: int
+    parking_radius: int
+    max_wait: int
+    static_rounds: int
+    dynamic_rounds: int
+    joint_agents: int
+    joint_window: int
+    joint_margin: int
+    joint_budget: int
+    joint_expansions: int
+    repairs_per_agent: int
+    phases: int
+    tiers: tuple[Tier, ...]
+    try_other: bool
+    reenter: Reentry
+
+    @classmethod
+    def from_params(cls, params: dict[str, Any]) -> Settings:
+        """From the solver's resolved parameters (``Solver.params``), each field
+        from the parameter of its name; the typed ones parsed."""
+        typed: dict[str, Any] = {
+            "policy": Policy(params["policy"]),
+            "reenter": Reentry(params["reenter"]),
+            "tiers": parse_tiers(params["tiers"]),
+        }
+        plain = {f.name: params[f.name] for f in fields(cls) if f.name not in typed}
+        return cls(**plain, **typed)

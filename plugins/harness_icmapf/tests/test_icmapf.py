@@ -1,0 +1,318 @@
+"""IC-MAPF: the kit, each tier on an instance that needs it, the information
+boundary, IU counted exactly as the paper defines it, and the typed pieces the
+solver is built from (the tier table, the settings)."""
+
+from __future__ import annotations
+
+import random
+from dataclasses import fields
+from typing import Any
+
+import pytest
+
+from harness import InformationLedger, Instance, Planner, PlanRequest, plugins
+from harness.errors import HarnessError
+from harness.model import Cell, GridMap
+from harness.testing import Check, Solved, grid, instance
+from harness.testing import solve as run_solver
+from harness.validate import validate
+from harness_icmapf import ICMAPF, TIER_ORDER, TIERS
+from harness_icmapf import agent as agent_module
+from harness_icmapf.agent import Agent, AgentView
+from harness_icmapf.detect import Occupancy, detect
+from harness_icmapf.planner import SpaceTimeAStar
+from harness_icmapf.settings import Policy, Reentry, Settings
+from harness_icmapf.tiers import DynamicTier, JointTier, Repair, StaticTier, Told, YieldTier, parse_tiers
+
+# Defaults, and every non-default choice at once: tiers reordered without yield.
+KIT_PARAMS = [{}, {"tiers": "static,dynamic,joint", "policy": "farthest", "reenter": "after", "try_other": False}]
+
+
+@pytest.mark.harness_kit(solver=ICMAPF, params=KIT_PARAMS)
+def test_conformance(harness_check: Check) -> None:
+    harness_check()
+
+
+def solve(inst: Instance, **params: Any) -> Solved:
+    return run_solver(ICMAPF, inst, **params)
+
+
+def by_kind(ledger: InformationLedger) -> dict[str, int]:
+    counts: dict[str, int] = {}
+    for d in ledger:
+        counts[d.kind] = counts.get(d.kind, 0) + d.information_units
+    return counts
+
+
+def test_no_conflict_means_no_information() -> None:
+    inst = instance(grid(".....", "....."), [(0, 0), (1, 0)], [(0, 4), (1, 4)])
+    output, ledger, stats = solve(inst)
+    assert output.status == "solved" and ledger.information_units == 0 and len(ledger) == 0
+    assert stats["initial_conflicts"] == 0
+
+
+def test_yield_steps_aside_for_an_agent_passing_its_goal() -> None:
+    # Agent 0 sits at its goal in a corridor; agent 1 must pass through it.
+    # Agent 0 is anchored, steps into the pocket above and comes back.
+    g = grid("@.@@@", ".....")
+    inst = instance(g, [(1, 1), (1, 0)], [(1, 1), (1, 4)])
+    output, ledger, stats = solve(inst)
+    assert output.status == "solved"
+    assert dict(stats["resolved_by_tier"]) == {"yield": 1}
+    assert output.paths[0][:3] == [(1, 1), (0, 1), (0, 1)] or (0, 1) in output.paths[0]
+    # It was shown agent 1 standing next to it at the rewind time: one other agent's cell.
+    assert by_kind(ledger) == {"occupancy": 1}
+
+
+def test_static_replanning_when_yield_cannot_help() -> None:
+    # Two agents swap ends of a ring's top side; both take the top and meet
+    # head-on. No parking cell within reach works, but forbidding the conflict
+    # cells (a few IU, no path shared) sends one agent round the bottom.
+    g = grid("......", ".@@@@.", ".@@@@.", "......")
+    inst = instance(g, [(0, 0), (0, 5)], [(0, 5), (0, 0)])
+    output, ledger, stats = solve(inst)
+    assert output.status == "solved"
+    assert dict(stats["resolved_by_tier"]) == {"static": 1}
+    assert stats["attempts_by_tier"]["yield"] == 2  # both agents tried to yield first
+    assert set(by_kind(ledger)) <= {"occupancy", "static-cells"}
+    assert any((1, 0) in p or (2, 0) in p or (1, 5) in p for p in output.paths)  # someone went round
+
+
+R3 = {"rewind": 3, "window": 3, "lookahead": 3}  # the window the hand counts below assume
+
+
+def corridor_swap(pocket_column: int) -> Instance:
+    top = "@" * pocket_column + "." + "@" * (8 - pocket_column)
+    return instance(grid(top, "........."), [(1, 0), (1, 8)], [(1, 8), (1, 0)])
+
+
+def test_a_corridor_swap_with_a_far_pocket_needs_dynamic_sharing() -> None:
+    # The pocket is three cells from where either agent is at the rewind time:
+    # too far to yield, and forbidding cells is not enough; with agent 0's
+    # sub-path, the other agent times its dodge into the pocket.
+    inst = corridor_swap(3)
+    output, ledger, stats = solve(inst, **R3)
+    assert output.status == "solved"
+    assert dict(stats["resolved_by_tier"]) == {"dynamic": 1}
+    assert by_kind(ledger)["dynamic-subpath"] > 0
+
+
+def test_a_corridor_swap_with_the_pocket_in_the_middle_needs_joint_planning() -> None:
+    # Both reach the pocket's cell at t=4: with either agent's plan fixed the
+    # other cannot get out of the way in time, so every single-agent tier fails;
+    # planned together, one waits a step and the other ducks in.
+    inst = corridor_swap(4)
+    output, ledger, stats = solve(inst)
+    assert output.status == "solved"
+    assert dict(stats["resolved_by_tier"]) == {"joint": 1}
+    assert stats["deferred"] == 0
+    for tier in ("yield", "static", "dynamic"):
+        assert stats["attempts_by_tier"][tier] >= 1
+
+
+def test_a_deadlock_is_broken_by_deferral() -> None:
+    # Agent 0 leaves its pocket for a goal deep in the corridor, where agent 1
+    # must pass to reach the dead end. By the time they meet, agent 0 cannot get
+    # back to the pocket within any repair window: it is deferred (parked in its
+    # pocket), agent 1 goes through, and agent 0 is solved in the second phase.
+    g = grid("@@@@@@@@@.@@@", ".............")
+    inst = instance(g, [(0, 9), (1, 12)], [(1, 1), (1, 0)])
+    output, ledger, stats = solve(inst)
+    assert output.status == "solved"
+    assert stats["deferred"] == 1 and stats["phases"] == 2
+    single, _, single_stats = solve(inst, phases=1)
+    assert single.status == "unsolved" and single_stats["deferred"] == 1
+
+
+def test_iu_counted_by_hand_on_the_corridor_swap() -> None:
+    # Shortest plans meet at (1,4) at t=4: a vertex conflict. Rewind and window
+    # are 3, so the alert covers t=1..7 and a sub-path reaches 3 further, t=1..10.
+    inst = corridor_swap(3)
+    ledger = solve(inst, **R3)[1]
+    static = [d for d in ledger if d.kind == "static-cells"]
+    assert static[0].cells() == [(1, 4, -1)]  # the conflict cell: 1 IU
+    (subpath,) = [d for d in ledger if d.kind == "dynamic-subpath"]
+    assert subpath.information_units == 10  # one IU per (cell, timestep), t = 1..10
+    assert [t for _, _, t in subpath.cells()] == list(range(1, 11))
+    assert {int(a) for a in subpath.items[:, 0]} == {1} and subpath.recipient == 0  # FFC tie: agent 0 replans
+
+
+def test_information_boundary(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Everything an agent's planner is given about other agents was disclosed to
+    that agent through the ledger; an agent view holds nothing else."""
+    assert set(AgentView.__dataclass_fields__) == {"grid", "agent", "start", "goal", "plan", "inbox"}
+    assert not {"Coordinator", "Occupancy", "detect"} & set(vars(agent_module))
+    seen: list[tuple[int, PlanRequest]] = []
+    original = agent_module.Agent.__init__
+
+    def spying_init(self: Agent, view: AgentView, planner: Planner) -> None:
+        class Spy(Planner):
+            def plan(self_, g: GridMap, request: PlanRequest, deadline: float | None) -> list[Cell] | None:
+                seen.append((view.agent, request))
+                return planner.plan(g, request, deadline)
+
+        original(self, view, Spy())
+
+    monkeypatch.setattr(agent_module.Agent, "__init__", spying_init)
+    dataset = plugins.DATASETS.get("builtin")()
+    inst = dataset.generated("maze-8-8", 8, 3)
+    output, ledger, stats = solve(inst)
+    assert output.status == "solved" and ledger.information_units > 0
+    for agent, request in seen:
+        told = {
+            (int(r), int(c)) for d in ledger.addressed_to(agent) if d.kind != "joint-window" for _, r, c, _ in d.items
+        }
+        timed = {
+            ((int(r), int(c)), int(t))
+            for d in ledger.addressed_to(agent)
+            if d.kind == "dynamic-subpath"
+            for _, r, c, t in d.items
+        }
+        assert {cell for cell, _, _ in request.forbidden} <= told
+        assert {step for sub in request.moving for step in sub} <= timed
+
+
+def test_detection_agrees_with_the_core_validator() -> None:
+    rng = random.Random(4)
+    g = grid(*["....."] * 4)
+    for _ in range(200):
+        cells = [(r, c) for r in range(4) for c in range(5)]
+        starts = rng.sample(cells, 3)
+        paths = []
+        for s in starts:
+            path = [s]
+            for _ in range(rng.randint(0, 6)):
+                r, c = path[-1]
+                path.append(
+                    rng.choice([n for n in ((r, c), (r + 1, c), (r - 1, c), (r, c + 1), (r, c - 1)) if g.is_free(n)])
+                )
+            paths.append(path)
+        inst = instance(g, [p[0] for p in paths], [p[-1] for p in paths])
+        if len(set(inst.goals)) < 3:
+            continue
+        ours = {(c.time + (c.kind == "edge"), "edge" if c.kind == "edge" else "vertex") for c in detect(paths)}
+        theirs = {
+            (v.timestep, "edge" if v.kind == "edge_conflict" else "vertex") for v in validate(inst, paths, limit=1000)
+        }
+        assert ours == theirs
+
+
+def test_registered_with_its_planner() -> None:
+    assert plugins.SOLVERS.get("icmapf") is ICMAPF
+    assert plugins.PLANNERS.get("st-astar").name == "st-astar"
+
+
+# --- the typed pieces ----------------------------------------------------------------------
+
+
+def test_the_tier_table_is_in_escalation_order() -> None:
+    assert TIER_ORDER == ("yield", "static", "dynamic", "joint")
+    assert [type(t) for t in TIERS] == [YieldTier, StaticTier, DynamicTier, JointTier]
+    assert tuple(t.name for t in TIERS) == TIER_ORDER
+    assert len({t.kind for t in TIERS}) == len(TIERS)  # each tier's IU can be told apart in the ledger
+    assert [t.name for t in TIERS if t.prefers_anchored] == ["yield"]
+    (resolved,) = [s for s in ICMAPF.statistics if s.name == "resolved_by_tier"]
+    assert resolved.breakdown and resolved.order == TIER_ORDER
+
+
+def test_the_tiers_parameter_is_parsed_into_the_table_when_the_solver_is_built() -> None:
+    assert parse_tiers(" joint, static ") == (TIERS[3], TIERS[1])
+    assert ICMAPF().settings.tiers == TIERS
+    assert [t.name for t in ICMAPF(tiers="dynamic,yield").settings.tiers] == ["dynamic", "yield"]
+
+
+@pytest.mark.parametrize("value", ["yield,wait", ",", ""])
+def test_an_unknown_tier_is_refused_before_any_run(value: str) -> None:
+    message = f"--param tiers={value}: tiers are yield, static, dynamic, joint"
+    with pytest.raises(HarnessError, match=f"^{message}$"):
+        ICMAPF(tiers=value)
+
+
+@pytest.mark.parametrize(
+    ("params", "named"),
+    [
+        ({"planner": "no-such-planner"}, "planner=no-such-planner"),
+        ({"phases": 0}, "phases=0"),
+        ({"joint_agents": 1}, "joint_agents=1"),
+        ({"rewind": -1}, "rewind=-1"),
+        ({"policy": "nearest"}, "policy=nearest"),
+    ],
+)
+def test_bad_parameters_are_refused_when_the_solver_is_built(params: dict[str, Any], named: str) -> None:
+    with pytest.raises(HarnessError, match=f"^--param {named}: "):
+        ICMAPF(**params)
+
+
+def test_settings_are_built_by_field_name_from_the_parameters() -> None:
+    assert {f.name for f in fields(Settings)} == set(ICMAPF.parameters) - {"planner"}
+    solver = ICMAPF(rewind=5, joint_budget=7, policy="farthest", reenter="after", try_other=False)
+    settings = Settings.from_params(solver.params)
+    assert settings == solver.settings
+    assert (settings.rewind, settings.window, settings.joint_budget, settings.try_other) == (5, 2, 7, False)
+    assert settings.policy is Policy.FARTHEST_FROM_GOAL and settings.reenter is Reentry.AFTER_OTHERS
+
+
+def test_every_statistic_written_is_declared() -> None:
+    inst = corridor_swap(4)  # goes all the way to the joint tier
+    stats = solve(inst).stats
+    assert set(stats) == {s.name for s in ICMAPF.statistics}
+    assert set(stats["resolved_by_tier"]) | set(stats["attempts_by_tier"]) <= set(TIER_ORDER)
+
+
+class Workspace:
+    """Only what the ``Workspace`` protocol lists, around hand-made plans: a tier
+    that needed anything else from the coordinator would fail here."""
+
+    def __init__(self, inst: Instance, **params: Any) -> None:
+        self.instance, self.grid = inst, inst.grid
+        self.settings = ICMAPF(**params).settings
+        self.ledger = InformationLedger(inst.agents)
+        planner = SpaceTimeAStar()
+        self.agents = [
+            Agent(AgentView(inst.grid, a, s, g), planner) for a, (s, g) in enumerate(zip(inst.starts, inst.goals))
+        ]
+        for agent in self.agents:
+            agent.view.plan = agent.plan_alone() or []
+        self.occupancy = Occupancy([a.view.plan for a in self.agents])
+        self.deferred: set[int] = set()
+        self.deadline = float("inf")
+        self.committed: list[int] = []
+
+    def disclose(self, agent: int, kind: str, items: Any) -> Any:
+        return self.ledger.disclose(agent, kind, items)
+
+    def commit(self, agent: int, path: list[Cell]) -> None:
+        self.occupancy.replace(agent, path)
+        self.agents[agent].view.plan = list(path)
+        self.committed.append(agent)
+
+    def check_end(self, agent: int, candidate: list[Cell], end: int, old: list[Cell] | None = None) -> int:
+        before = old if old is not None else self.occupancy.paths[agent]
+        return end + max(0, len(candidate) - len(before)) + self.settings.lookahead
+
+
+def test_a_tier_works_from_what_it_is_passed_alone() -> None:
+    assert all(vars(tier) == {} for tier in TIERS)  # no state of their own, no coordinator to reach into
+    inst = instance(grid("......", ".@@@@.", ".@@@@.", "......"), [(0, 0), (0, 5)], [(0, 5), (0, 0)])
+    workspace = Workspace(inst)
+    (conflict, *_) = detect(workspace.occupancy.paths)
+    repair = Repair(
+        agent=0, conflict=conflict, scale=1, rewind_to=max(0, conflict.time - 2), window_end=conflict.time + 2
+    )
+    told = Told()
+    assert StaticTier().try_repair(repair, told, workspace)
+    assert workspace.committed == [0] and detect(workspace.occupancy.paths) == []
+    # What the agent was told is recorded for the tiers after it: the conflict cells, disclosed once.
+    assert told.conflict_cells is not None and told.static_rounds[0] is told.conflict_cells
+    assert list(workspace.ledger) == told.static_rounds
+    assert told.conflict_cells.cells() == [(r, c, -1) for r, c in conflict.cells]
+
+
+def test_the_dynamic_tier_reuses_the_conflict_cells_it_is_told_were_sent() -> None:
+    workspace = Workspace(corridor_swap(3), **R3)
+    (conflict, *_) = detect(workspace.occupancy.paths)
+    repair = Repair(agent=0, conflict=conflict, scale=1, rewind_to=conflict.time - 3, window_end=conflict.time + 3)
+    told = Told(conflict_cells=workspace.disclose(0, "static-cells", [(1, *conflict.cells[0], -1)]))
+    assert DynamicTier().try_repair(repair, told, workspace)
+    assert [d.kind for d in workspace.ledger] == ["static-cells", "dynamic-subpath"]
+    assert told.subpaths == list(workspace.ledger)[1:] and told.shown_until == {1: conflict.time + 3 + 3}
