@@ -6,8 +6,7 @@ from pathlib import Path
 
 import click
 
-from ..results.frame import read_results
-from ..results.plots import DEFAULT_PANELS, plot_all
+from ..results.declarations import DEFAULT_PANELS
 
 
 @click.command("plot")
@@ -21,6 +20,9 @@ from ..results.plots import DEFAULT_PANELS, plot_all
 )
 def command(results: str, out: str, metrics: str) -> None:
     """Plot SR, MS, IU and runtime against agent count per map, and strategy usage."""
+    from ..results.frame import read_results  # pandas: loaded by the commands that need it
+    from ..results.plots import plot_all
+
     panels = tuple(part.strip() for part in metrics.split(",") if part.strip())
     for path in plot_all(read_results(results), Path(out), panels):
         click.echo(f"Wrote {path}", err=True)

@@ -14,9 +14,8 @@ from .. import plugins
 from ..campaign import run_all
 from ..errors import HarnessError
 from ..model import Instance
-from ..results.frame import frame
 from ..results.store import ResultStore
-from ..results.summary import run_json, summary_table
+from ..results.summary import run_json
 from ..runner import limit_threads
 from ..selection import Selection, parse_list
 from ..selection import instances as instances_of
@@ -95,6 +94,9 @@ def command(
         for row, reused in rows:
             click.echo(json.dumps(run_json(row, reused)))
         return
+    from ..results.frame import frame  # pandas: loaded only when a table is printed
+    from ..results.summary import summary_table
+
     print_table(summary_table(frame(r for r, _ in rows), f"{solver} on {dataset} ({len(rows)} runs, {out})"))
 
 

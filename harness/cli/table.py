@@ -5,9 +5,6 @@ from __future__ import annotations
 import click
 
 from ..errors import HarnessError
-from ..results import render
-from ..results.frame import read_results
-from ..results.tables import build
 from .output import print_table
 
 
@@ -52,6 +49,10 @@ def command(
     width: int | None,
 ) -> None:
     """Print RESULTS as a table: rows by map and agents, a column group per method."""
+    from ..results import render  # pandas: loaded by the commands that need it, not by `harness --help`
+    from ..results.frame import read_results
+    from ..results.tables import build
+
     runs = read_results(results)
     table = build(
         runs,

@@ -51,6 +51,10 @@ CORE = (
 )
 
 
+#: The panels of ``harness plot``'s results figure unless ``--metrics`` says otherwise.
+DEFAULT_PANELS = ("SR", "MS", "IU", "runtime")
+
+
 def meter_figures() -> list[Statistic]:
     """Every figure the registered meters declare."""
     return [figure for meter in plugins.METERS.all().values() for figure in meter.figures]

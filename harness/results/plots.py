@@ -19,10 +19,8 @@ import pandas as pd
 
 from ..errors import HarnessError
 from ..interfaces import Statistic
-from .declarations import SR, Metric, breakdowns, metric
+from .declarations import DEFAULT_PANELS, SR, Metric, breakdowns, metric
 from .tables import aggregate
-
-DEFAULT_PANELS = ("SR", "MS", "IU", "runtime")
 
 
 def _pyplot() -> Any:

@@ -4,14 +4,16 @@ object per run."""
 from __future__ import annotations
 
 import json
+import math
 import sqlite3
-from typing import Any, cast
+from typing import TYPE_CHECKING, Any, cast
 
-import pandas as pd
 from rich.table import Table
 
 from .declarations import meter_figures, metrics
-from .tables import aggregate
+
+if TYPE_CHECKING:
+    import pandas as pd
 
 #: The summary's columns, in order, by metric label (those no loaded plugin declares are left out).
 SUMMARY = ("SR", "MS", "SOC", "IU", "runtime")
@@ -20,6 +22,8 @@ SUMMARY = ("SR", "MS", "SOC", "IU", "runtime")
 def summary_table(frame: pd.DataFrame, title: str) -> Table:
     """One row per (map, agents): SR over all runs; MS, SOC and IU means over
     solved runs only (the paper's definition for MS); runtime over all runs."""
+    from .tables import aggregate  # pandas, only when a summary is made: run_json needs none
+
     known = metrics()
     chosen = tuple(known[label] for label in SUMMARY if label in known)
     stats = aggregate(frame, ["map", "agents"], chosen, None)
@@ -37,7 +41,7 @@ def summary_table(frame: pd.DataFrame, title: str) -> Table:
 
 
 def _number(value: Any, digits: int) -> str:
-    return "-" if pd.isna(value) else f"{value:.{digits}f}"
+    return "-" if value is None or math.isnan(value) else f"{value:.{digits}f}"
 
 
 def run_json(run: sqlite3.Row, reused: bool) -> dict[str, Any]:
