@@ -15,8 +15,8 @@ import urllib.error
 import urllib.parse
 import urllib.request
 import zipfile
+from collections.abc import Callable
 from pathlib import Path, PurePosixPath
-from typing import Callable
 
 from .errors import HarnessError
 
@@ -108,32 +108,42 @@ def safe_extract(archive: Path, destination: Path, label: str | None = None) -> 
             members = bundle.infolist()
             root = destination.resolve()
             for member in members:
-                name = member.filename
-                pure = PurePosixPath(name.replace("\\", "/"))
-                mode = member.external_attr >> 16
-                if pure.is_absolute() or ".." in pure.parts or (len(name) > 1 and name[1] == ":"):
-                    raise HarnessError(f"{shown}: member {name!r} would escape the data directory; refusing")
-                if stat.S_ISLNK(mode):
-                    raise HarnessError(f"{shown}: member {name!r} is a symbolic link; refusing")
-                if not (root / pure).resolve().is_relative_to(root):
-                    raise HarnessError(f"{shown}: member {name!r} would escape the data directory; refusing")
+                _check_member(shown, root, member)
             bad = bundle.testzip()
             if bad is not None:
                 raise HarnessError(f"{shown}: corrupted archive (bad CRC in {bad!r})")
-            staging = Path(tempfile.mkdtemp(dir=destination.parent, prefix=".unpack-"))
-            try:
-                bundle.extractall(staging)
-                if destination.exists():
-                    shutil.rmtree(destination)
-                os.replace(staging, destination)
-            finally:
-                if staging.exists():
-                    shutil.rmtree(staging)
+            _unpack_in_place_of(bundle, destination)
             return [m.filename for m in members if not m.is_dir()]
     except zipfile.BadZipFile as error:
         raise HarnessError(f"{shown}: corrupted archive ({error})") from None
     except (zipfile.LargeZipFile, EOFError, ValueError) as error:
         raise HarnessError(f"{shown}: corrupted archive ({error})") from None
+
+
+def _check_member(shown: str, root: Path, member: zipfile.ZipInfo) -> None:
+    """Refuse a member that would land outside ``root``, or is a symbolic link."""
+    name = member.filename
+    pure = PurePosixPath(name.replace("\\", "/"))
+    mode = member.external_attr >> 16
+    if pure.is_absolute() or ".." in pure.parts or (len(name) > 1 and name[1] == ":"):
+        raise HarnessError(f"{shown}: member {name!r} would escape the data directory; refusing")
+    if stat.S_ISLNK(mode):
+        raise HarnessError(f"{shown}: member {name!r} is a symbolic link; refusing")
+    if not (root / pure).resolve().is_relative_to(root):
+        raise HarnessError(f"{shown}: member {name!r} would escape the data directory; refusing")
+
+
+def _unpack_in_place_of(bundle: zipfile.ZipFile, destination: Path) -> None:
+    """Unpack beside ``destination``, then swap it in: a failed unpack leaves the old files."""
+    staging = Path(tempfile.mkdtemp(dir=destination.parent, prefix=".unpack-"))
+    try:
+        bundle.extractall(staging)
+        if destination.exists():
+            shutil.rmtree(destination)
+        os.replace(staging, destination)
+    finally:
+        if staging.exists():
+            shutil.rmtree(staging)
 
 
 def fetch_archives(
@@ -150,31 +160,40 @@ def fetch_archives(
     record: dict[str, object] = {"source": base, "fetched_at": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())}
     sums: dict[str, str] = {}
     for file_name, required in archives:
-        target = cache / "archives" / file_name
-        incoming = target.with_name(file_name + ".new")
-        notify(f"Fetching {base}{file_name}")
-        try:
-            download(base + file_name, incoming)
-        except Missing:
-            if required:
-                raise HarnessError(f"{base}{file_name}: not found at the source") from None
-            notify(f"Skipping {file_name}: the source does not have it")
-            continue
-        try:
-            digest = sha256(incoming)
-            expected = published.get(file_name)
-            if expected is not None and expected != digest:
-                raise HarnessError(f"{base}{file_name}: checksum mismatch (expected {expected}, got {digest})")
-            # What was unpacked before stays until the new archive unpacked cleanly.
-            safe_extract(incoming, cache / Path(file_name).stem, base + file_name)
-            os.replace(incoming, target)
-        finally:
-            if incoming.exists():
-                incoming.unlink()
-        sums[file_name] = digest
+        digest = _fetch_archive(base, file_name, required, cache, published.get(file_name), notify)
+        if digest is not None:
+            sums[file_name] = digest
     record["sha256"] = sums
     (cache / "fetched.json").write_text(json.dumps(record, indent=2) + "\n")
     return record
+
+
+def _fetch_archive(
+    base: str, file_name: str, required: bool, cache: Path, expected: str | None, notify: Callable[[str], None]
+) -> str | None:
+    """Download one archive, check it against its published checksum and unpack
+    it; its SHA-256, or ``None`` for an optional archive the source lacks."""
+    target = cache / "archives" / file_name
+    incoming = target.with_name(file_name + ".new")
+    notify(f"Fetching {base}{file_name}")
+    try:
+        download(base + file_name, incoming)
+    except Missing:
+        if required:
+            raise HarnessError(f"{base}{file_name}: not found at the source") from None
+        notify(f"Skipping {file_name}: the source does not have it")
+        return None
+    try:
+        digest = sha256(incoming)
+        if expected is not None and expected != digest:
+            raise HarnessError(f"{base}{file_name}: checksum mismatch (expected {expected}, got {digest})")
+        # What was unpacked before stays until the new archive unpacked cleanly.
+        safe_extract(incoming, cache / Path(file_name).stem, base + file_name)
+        os.replace(incoming, target)
+    finally:
+        if incoming.exists():
+            incoming.unlink()
+    return digest
 
 
 def bundled_datasets() -> Path:

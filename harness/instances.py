@@ -2,9 +2,10 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Sequence
 
+import networkx as nx
 import numpy as np
 
 from .errors import HarnessError
@@ -33,19 +34,28 @@ def from_scen(
     return Instance(grid, starts, goals, provenance)
 
 
+def free_cell_graph(grid: GridMap) -> nx.Graph:
+    """The free cells as a graph, one edge per 4-connected move; nodes are
+    added in row-major order, so components come out in the order of their
+    first cell."""
+    free = grid.free
+    graph = nx.Graph()
+    graph.add_nodes_from((int(r), int(c)) for r, c in np.argwhere(free))
+    across = free[:, :-1] & free[:, 1:]
+    down = free[:-1, :] & free[1:, :]
+    graph.add_edges_from(((int(r), int(c)), (int(r), int(c) + 1)) for r, c in np.argwhere(across))
+    graph.add_edges_from(((int(r), int(c)), (int(r) + 1, int(c))) for r, c in np.argwhere(down))
+    return graph
+
+
 def largest_component(grid: GridMap) -> list[Cell]:
-    """Cells of the largest 4-connected free region, in row-major order."""
-    unseen = grid.free.copy()
-    best: np.ndarray | None = None
-    while unseen.any():
-        first = np.argwhere(unseen)[0]
-        reach = distance_map(grid, (int(first[0]), int(first[1]))) >= 0
-        unseen &= ~reach
-        if best is None or reach.sum() > best.sum():
-            best = reach
-    if best is None:
+    """Cells of the largest 4-connected free region, in row-major order; of
+    equally large regions, the one whose first cell comes first."""
+    graph = free_cell_graph(grid)
+    if not graph:
         return []
-    return [(int(r), int(c)) for r, c in np.argwhere(best)]
+    largest: set[Cell] = max(nx.connected_components(graph), key=len)
+    return sorted(largest)
 
 
 def generate(grid: GridMap, agents: int, seed: int, provenance: Provenance) -> Instance:

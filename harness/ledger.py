@@ -10,13 +10,24 @@ for a cell without a time.
 
 from __future__ import annotations
 
+from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import dataclass
-from typing import Iterable, Iterator, Sequence
 
 import numpy as np
 
-#: Kinds used by the built-in plugins; methods may add their own.
-KNOWN_KINDS = ("static-cells", "dynamic-subpath", "occupancy", "reservation", "fov", "message", "constraint")
+#: Disclosure kinds and what each discloses; methods may add their own.
+KIND_MEANINGS = {
+    "static-cells": "cells to keep off, without times (IC-MAPF's static tier)",
+    "dynamic-subpath": "part of another agent's path: cells at timesteps (IC-MAPF's dynamic tier)",
+    "occupancy": "where nearby agents are, to step aside from (IC-MAPF's yield tier)",
+    "joint-window": "other agents' reservations inside a short window planned jointly (IC-MAPF's joint tier)",
+    "reservation": "earlier agents' whole paths, planned around in order (prioritized planning)",
+    "constraint": "the cells and timesteps of the constraints on the recipient (CBS)",
+    "fov": "what an agent senses around it",
+    "message": "what one agent tells another",
+}
+#: The kinds of ``KIND_MEANINGS``.
+KNOWN_KINDS = tuple(KIND_MEANINGS)
 
 Item = tuple[int, int, int, int]
 
@@ -98,7 +109,7 @@ class InformationLedger:
         offset = 0
         for head in arrays["heads"]:
             recipient, kind, count = head[:3]
-            at = int(head[3]) if len(head) > 3 else -1  # stores written before ``at`` existed
+            at = int(head[3]) if len(head) > 3 else -1  # a three-column head does not say
             rows = arrays["items"][offset : offset + count]
             offset += int(count)
             ledger._disclosures.append(Disclosure(int(recipient), kinds[int(kind)], rows, at))

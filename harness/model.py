@@ -11,9 +11,10 @@ agent has finished.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from functools import cached_property
-from typing import Any, Sequence
+from typing import Any
 
 import numpy as np
 
@@ -28,6 +29,9 @@ class GridMap:
     """A 4-connected grid; ``free[row, col]`` is True where an agent may stand."""
 
     def __init__(self, name: str, free: np.ndarray) -> None:
+        self._set(name, free)
+
+    def _set(self, name: str, free: np.ndarray) -> None:
         if free.ndim != 2:
             raise ValueError("a grid map is two-dimensional")
         self.name = name
@@ -42,7 +46,7 @@ class GridMap:
         return {"name": self.name, "free": self.free}
 
     def __setstate__(self, state: dict[str, Any]) -> None:
-        self.__init__(state["name"], state["free"])  # type: ignore[misc]
+        self._set(state["name"], state["free"])
 
     @property
     def free_cells(self) -> int:
@@ -156,4 +160,5 @@ def makespan(paths: Sequence[Path], goals: Sequence[Cell]) -> int:
 
 def position(path: Path, t: int) -> Cell:
     """Where an agent is at time t under stay-at-target (last cell once done)."""
-    return tuple(path[t]) if t < len(path) else tuple(path[-1])  # type: ignore[return-value]
+    cell = path[t] if t < len(path) else path[-1]
+    return (cell[0], cell[1])

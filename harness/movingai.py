@@ -116,30 +116,38 @@ def read_scen(path: str | Path) -> list[ScenRow]:
         raise HarnessError(f"{path}:1: expected 'version 1', found {found!r}")
     rows: list[ScenRow] = []
     for number, line in enumerate(lines[1:], start=2):
-        if not line.strip():
-            continue
-        fields = line.split("\t")
-        if len(fields) != len(SCEN_FIELDS):
-            fields = line.split()
-        if len(fields) != len(SCEN_FIELDS):
-            raise HarnessError(f"{path}:{number}: expected 9 tab-separated fields, found {len(fields)}")
-        values: list[object] = []
-        for name, raw in zip(SCEN_FIELDS, fields):
-            raw = raw.strip()
-            try:
-                if name == "map":
-                    values.append(raw)
-                elif name == "optimal_length":
-                    values.append(float(raw))
-                else:
-                    value = int(raw)
-                    if value < 0:
-                        raise ValueError
-                    values.append(value)
-            except ValueError:
-                raise HarnessError(f"{path}:{number}: field {name} = {raw!r} is not a valid value") from None
-        rows.append(ScenRow(*values, line=number))  # type: ignore[arg-type]
+        if line.strip():
+            rows.append(_scen_row(path, number, line))
     return rows
+
+
+def _scen_row(path: Path, number: int, line: str) -> ScenRow:
+    """One row: tab-separated fields (or, failing that, whitespace-separated)."""
+    fields = line.split("\t")
+    if len(fields) != len(SCEN_FIELDS):
+        fields = line.split()
+    if len(fields) != len(SCEN_FIELDS):
+        raise HarnessError(f"{path}:{number}: expected 9 tab-separated fields, found {len(fields)}")
+    raw = dict(zip(SCEN_FIELDS, (field.strip() for field in fields)))
+
+    def count(name: str) -> int:
+        try:
+            value = int(raw[name])
+        except ValueError:
+            value = -1
+        if value < 0:
+            raise HarnessError(f"{path}:{number}: field {name} = {raw[name]!r} is not a valid value")
+        return value
+
+    bucket, width, height = count("bucket"), count("width"), count("height")
+    start_x, start_y, goal_x, goal_y = count("start_x"), count("start_y"), count("goal_x"), count("goal_y")
+    try:
+        optimal_length = float(raw["optimal_length"])
+    except ValueError:
+        raise HarnessError(
+            f"{path}:{number}: field optimal_length = {raw['optimal_length']!r} is not a valid value"
+        ) from None
+    return ScenRow(bucket, raw["map"], width, height, start_x, start_y, goal_x, goal_y, optimal_length, number)
 
 
 def check_row(path: str | Path, row: ScenRow, grid: GridMap) -> None:

@@ -7,33 +7,60 @@ harness records it.
 
 from __future__ import annotations
 
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
-from typing import Sequence
+from enum import StrEnum
+from itertools import islice
 
 from .model import Cell, Instance, Path
 
+
+class ViolationKind(StrEnum):
+    """What is wrong with a solution, in the order the validator looks for it.
+    A ``str`` enum: each member equals its value (``ViolationKind.TELEPORT == "teleport"``)."""
+
+    WRONG_AGENT_COUNT = "wrong_agent_count"
+    EMPTY_PATH = "empty_path"
+    WRONG_START = "wrong_start"
+    WRONG_GOAL = "wrong_goal"
+    OUT_OF_BOUNDS = "out_of_bounds"
+    OBSTACLE = "obstacle"
+    TELEPORT = "teleport"
+    VERTEX_CONFLICT = "vertex_conflict"
+    TARGET_CONFLICT = "target_conflict"
+    EDGE_CONFLICT = "edge_conflict"
+
+
 #: Violation kinds, in the order they are looked for.
-KINDS = (
-    "wrong_agent_count",
-    "empty_path",
-    "wrong_start",
-    "wrong_goal",
-    "out_of_bounds",
-    "obstacle",
-    "teleport",
-    "vertex_conflict",
-    "target_conflict",
-    "edge_conflict",
-)
+KINDS = tuple(ViolationKind)
+
+_DETAIL = {
+    ViolationKind.WRONG_AGENT_COUNT: "has the wrong number of paths",
+    ViolationKind.EMPTY_PATH: "has an empty path",
+    ViolationKind.WRONG_START: "does not start at its start",
+    ViolationKind.WRONG_GOAL: "does not end at its goal",
+    ViolationKind.OUT_OF_BOUNDS: "leaves the map",
+    ViolationKind.OBSTACLE: "stands on a blocked cell",
+    ViolationKind.TELEPORT: "moves further than one cell",
+    ViolationKind.VERTEX_CONFLICT: "occupy the same cell",
+    ViolationKind.TARGET_CONFLICT: "collide at a goal where an agent has already arrived (stay-at-target)",
+    ViolationKind.EDGE_CONFLICT: "swap cells",
+}
 
 
 @dataclass(frozen=True)
 class Violation:
-    kind: str
+    """One thing wrong with a solution: which agent (and ``other``), when, where.
+    ``kind`` may be given as its string; it is stored as a ``ViolationKind``."""
+
+    kind: ViolationKind
     agent: int | None
     timestep: int | None
     cells: tuple[Cell, ...] = ()
     other: int | None = None
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "kind", ViolationKind(self.kind))
 
     def __str__(self) -> str:
         where = " ".join(f"({r},{c})" for r, c in self.cells)
@@ -41,23 +68,11 @@ class Violation:
         if self.other is not None:
             who += f" and agent {self.other}"
         when = f" at t={self.timestep}" if self.timestep is not None else ""
-        detail = {
-            "wrong_agent_count": "has the wrong number of paths",
-            "empty_path": "has an empty path",
-            "wrong_start": "does not start at its start",
-            "wrong_goal": "does not end at its goal",
-            "out_of_bounds": "leaves the map",
-            "obstacle": "stands on a blocked cell",
-            "teleport": "moves further than one cell",
-            "vertex_conflict": "occupy the same cell",
-            "target_conflict": "collide at a goal where an agent has already arrived (stay-at-target)",
-            "edge_conflict": "swap cells",
-        }[self.kind]
-        return f"{self.kind}: {who} {detail}{when} {where}".rstrip()
+        return f"{self.kind}: {who} {_DETAIL[self.kind]}{when} {where}".rstrip()
 
     def as_dict(self) -> dict[str, object]:
         return {
-            "kind": self.kind,
+            "kind": str(self.kind),
             "agent": self.agent,
             "other": self.other,
             "timestep": self.timestep,
@@ -78,44 +93,45 @@ def validate(instance: Instance, paths: Sequence[Path], limit: int = 100) -> lis
 
     An empty list means the solution is valid under stay-at-target.
     """
-    found: list[Violation] = []
+    return list(islice(_violations(instance, paths), limit))
 
-    def add(v: Violation) -> bool:
-        found.append(v)
-        return len(found) >= limit
 
+def _violations(instance: Instance, paths: Sequence[Path]) -> Iterator[Violation]:
+    """Every violation, in the order of ``ViolationKind`` per agent, then the
+    collisions timestep by timestep."""
     if len(paths) != instance.agents:
-        add(Violation("wrong_agent_count", None, None))
-        return found
-    grid = instance.grid
-    clean: list[tuple[Cell, ...]] = []
-    for agent, raw in enumerate(paths):
-        path = tuple((int(c[0]), int(c[1])) for c in raw)
-        clean.append(path)
-        if not path:
-            if add(Violation("empty_path", agent, None)):
-                return found
-            continue
-        if path[0] != tuple(instance.starts[agent]):
-            if add(Violation("wrong_start", agent, 0, (path[0], tuple(instance.starts[agent])))):
-                return found
-        if path[-1] != tuple(instance.goals[agent]):
-            last = len(path) - 1
-            if add(Violation("wrong_goal", agent, last, (path[-1], tuple(instance.goals[agent])))):
-                return found
-        for t, (row, col) in enumerate(path):
-            if not (0 <= row < grid.height and 0 <= col < grid.width):
-                if add(Violation("out_of_bounds", agent, t, ((row, col),))):
-                    return found
-            elif not grid.free[row, col]:
-                if add(Violation("obstacle", agent, t, ((row, col),))):
-                    return found
-            if t and abs(row - path[t - 1][0]) + abs(col - path[t - 1][1]) > 1:
-                if add(Violation("teleport", agent, t, (path[t - 1], (row, col)))):
-                    return found
-    if any(not p for p in clean):
-        return found
+        yield Violation(ViolationKind.WRONG_AGENT_COUNT, None, None)
+        return
+    clean = [tuple((int(c[0]), int(c[1])) for c in raw) for raw in paths]
+    for agent, path in enumerate(clean):
+        yield from _path_violations(instance, agent, path)
+    if all(clean):
+        yield from _collisions(clean)
 
+
+def _path_violations(instance: Instance, agent: int, path: tuple[Cell, ...]) -> Iterator[Violation]:
+    """What is wrong with one path on its own: its ends, its cells, its moves."""
+    if not path:
+        yield Violation(ViolationKind.EMPTY_PATH, agent, None)
+        return
+    start = (int(instance.starts[agent][0]), int(instance.starts[agent][1]))
+    goal = (int(instance.goals[agent][0]), int(instance.goals[agent][1]))
+    if path[0] != start:
+        yield Violation(ViolationKind.WRONG_START, agent, 0, (path[0], start))
+    if path[-1] != goal:
+        yield Violation(ViolationKind.WRONG_GOAL, agent, len(path) - 1, (path[-1], goal))
+    grid = instance.grid
+    for t, (row, col) in enumerate(path):
+        if not (0 <= row < grid.height and 0 <= col < grid.width):
+            yield Violation(ViolationKind.OUT_OF_BOUNDS, agent, t, ((row, col),))
+        elif not grid.free[row, col]:
+            yield Violation(ViolationKind.OBSTACLE, agent, t, ((row, col),))
+        if t and abs(row - path[t - 1][0]) + abs(col - path[t - 1][1]) > 1:
+            yield Violation(ViolationKind.TELEPORT, agent, t, (path[t - 1], (row, col)))
+
+
+def _collisions(clean: list[tuple[Cell, ...]]) -> Iterator[Violation]:
+    """Vertex and target conflicts at each timestep, then the swaps that follow it."""
     horizon = max(len(p) for p in clean)
     rest = [_final_rest(p) for p in clean]
     for t in range(horizon):
@@ -127,21 +143,22 @@ def validate(instance: Instance, paths: Sequence[Path], limit: int = 100) -> lis
                 seen[here] = agent
                 continue
             resting = t >= rest[other] and here == clean[other][-1] or t >= rest[agent] and here == path[-1]
-            kind = "target_conflict" if resting else "vertex_conflict"
-            if add(Violation(kind, other, t, (here,), agent)):
-                return found
-        if t + 1 >= horizon:
-            break
-        moves: dict[tuple[Cell, Cell], int] = {}
-        for agent, path in enumerate(clean):
-            if t + 1 >= len(path):
-                continue
-            a, b = path[t], path[t + 1]
-            if a == b:
-                continue
-            other = moves.get((b, a))
-            if other is not None:
-                if add(Violation("edge_conflict", other, t + 1, (b, a), agent)):
-                    return found
-            moves[(a, b)] = agent
-    return found
+            kind = ViolationKind.TARGET_CONFLICT if resting else ViolationKind.VERTEX_CONFLICT
+            yield Violation(kind, other, t, (here,), agent)
+        if t + 1 < horizon:
+            yield from _swaps(clean, t)
+
+
+def _swaps(clean: list[tuple[Cell, ...]], t: int) -> Iterator[Violation]:
+    """Pairs of agents that swap cells between ``t`` and ``t + 1``."""
+    moves: dict[tuple[Cell, Cell], int] = {}
+    for agent, path in enumerate(clean):
+        if t + 1 >= len(path):
+            continue
+        a, b = path[t], path[t + 1]
+        if a == b:
+            continue
+        other = moves.get((b, a))
+        if other is not None:
+            yield Violation(ViolationKind.EDGE_CONFLICT, other, t + 1, (b, a), agent)
+        moves[(a, b)] = agent

@@ -16,7 +16,8 @@ from harness import plugins
 from harness.errors import HarnessError
 from harness.fetch import safe_extract
 from harness.instances import generate, largest_component
-from harness.model import Provenance
+from harness.interfaces import Dataset
+from harness.model import GridMap, Provenance
 from harness.movingai import read_map, read_scen
 
 # Free cells of each mirror map, as its README states them.
@@ -31,11 +32,11 @@ FREE_CELLS = {
 
 
 @pytest.mark.parametrize("name", sorted(FREE_CELLS))
-def test_mirror_maps_parse_with_the_published_free_cells(movingai, name: str) -> None:  # type: ignore[no-untyped-def]
+def test_mirror_maps_parse_with_the_published_free_cells(movingai: Dataset, name: str) -> None:
     assert movingai.load_map(name).free_cells == FREE_CELLS[name]
 
 
-def test_scenario_is_first_n_rows_with_x_as_column(movingai, mirror: Path) -> None:  # type: ignore[no-untyped-def]
+def test_scenario_is_first_n_rows_with_x_as_column(movingai: Dataset, mirror: Path) -> None:
     inst = movingai.scenario("random-32-32-20", "random", 1, 10)
     lines = (mirror / "scen-random" / "random-32-32-20-random-1.scen").read_text().splitlines()
     fields = lines[1].split("\t")
@@ -45,12 +46,14 @@ def test_scenario_is_first_n_rows_with_x_as_column(movingai, mirror: Path) -> No
     assert len(read_scen(mirror / "scen-random" / "random-32-32-20-random-1.scen")) == len(lines) - 1
 
 
-def test_agents_beyond_the_rows_is_an_error(movingai) -> None:  # type: ignore[no-untyped-def]
-    with pytest.raises(HarnessError, match=r"random-32-32-20-random-1\.scen: has \d+ rows, cannot make an instance with 100000 agents"):
+def test_agents_beyond_the_rows_is_an_error(movingai: Dataset) -> None:
+    with pytest.raises(
+        HarnessError, match=r"random-32-32-20-random-1\.scen: has \d+ rows, cannot make an instance with 100000 agents"
+    ):
         movingai.scenario("random-32-32-20", "random", 1, 100000)
 
 
-def test_unknown_map_and_missing_scenario(movingai) -> None:  # type: ignore[no-untyped-def]
+def test_unknown_map_and_missing_scenario(movingai: Dataset) -> None:
     with pytest.raises(HarnessError, match="unknown map 'nowhere' in dataset movingai"):
         movingai.load_map("nowhere")
     assert movingai.scenarios("den312d", "random") == []
@@ -102,7 +105,7 @@ def test_malformed_scen_names_file_and_line(tmp_path: Path, text: str, message: 
         read_scen(path)
 
 
-def test_generated_instances_are_reproducible_distinct_and_connected(movingai) -> None:  # type: ignore[no-untyped-def]
+def test_generated_instances_are_reproducible_distinct_and_connected(movingai: Dataset) -> None:
     g = movingai.load_map("den312d")
     region = set(largest_component(g))
     first = generate(g, 64, 3, Provenance("movingai", "den312d", 64, seed=3))
@@ -115,6 +118,48 @@ def test_generated_instances_are_reproducible_distinct_and_connected(movingai) -
     assert all(s != g_ for s, g_ in zip(first.starts, first.goals))
     smaller = generate(g, 8, 3, Provenance("movingai", "den312d", 8, seed=3))
     assert smaller.starts == first.starts[:8]  # nested, like scenario files
+
+
+def _synthetic(seed: int) -> GridMap:
+    """A 12x12 map with several free regions."""
+    return GridMap(f"synthetic-{seed}", np.random.default_rng(seed).random((12, 12)) > 0.42)
+
+
+# Known instances (seed -> largest region's size, starts, goals of 4 agents with that seed): the same
+# map, agent count and seed give the same instance, whatever computes the regions.
+GENERATED = {
+    0: (56, ((10, 11), (8, 3), (7, 1), (5, 11)), ((9, 1), (6, 10), (5, 7), (5, 3))),
+    1: (55, ((4, 9), (6, 6), (0, 1), (2, 9)), ((4, 11), (8, 8), (1, 10), (3, 2))),
+    2: (76, ((9, 6), (1, 3), (4, 2), (4, 5)), ((2, 9), (3, 1), (9, 4), (1, 1))),
+    3: (61, ((7, 10), (1, 9), (2, 0), (8, 11)), ((1, 1), (2, 3), (7, 9), (5, 4))),
+    4: (28, ((6, 3), (8, 0), (8, 2), (8, 3)), ((8, 2), (4, 2), (8, 3), (0, 2))),
+    5: (71, ((7, 6), (5, 8), (7, 0), (11, 4)), ((9, 0), (6, 2), (3, 10), (1, 0))),
+}
+
+
+@pytest.mark.parametrize("seed", sorted(GENERATED))
+def test_generated_instances_keep_their_known_values(seed: int) -> None:
+    size, starts, goals = GENERATED[seed]
+    g = _synthetic(seed)
+    assert len(largest_component(g)) == size < g.free_cells
+    inst = generate(g, 4, seed, Provenance("synthetic", g.name, 4, seed=seed))
+    assert (inst.starts, inst.goals) == (starts, goals)
+
+
+def test_generated_instances_on_known_maps(movingai: Dataset) -> None:
+    maze = plugins.DATASETS.get("builtin")().generated("maze-8-8", 5, 1)
+    assert maze.starts == ((3, 6), (6, 1), (0, 1), (1, 7), (7, 0))
+    assert maze.goals == ((4, 1), (7, 4), (0, 6), (2, 3), (3, 0))
+    den = movingai.generated("den312d", 5, 1)
+    assert (den.starts[:2], den.goals[:2]) == (((40, 48), (63, 20)), ((42, 57), (75, 21)))
+
+
+def test_of_equally_large_regions_the_first_is_taken() -> None:
+    g = GridMap("two-rooms", np.array([[1, 1, 0, 1, 1], [0, 0, 0, 0, 0], [1, 1, 0, 1, 1]], dtype=bool))
+    assert largest_component(g) == [(0, 0), (0, 1)]
+    inst = generate(g, 1, 0, Provenance("x", "two-rooms", 1, seed=0))
+    assert (inst.starts, inst.goals) == (((0, 1),), ((0, 0),))
+    assert largest_component(GridMap("walls", np.zeros((2, 2), dtype=bool))) == []
 
 
 def test_builtin_dataset_needs_no_download() -> None:

@@ -1,14 +1,15 @@
 from __future__ import annotations
 
-from harness.testing import grid, instance
+from collections.abc import Sequence
 
-from harness.model import arrival_time, costs, makespan, sum_of_costs
+from harness.model import Instance, Path, arrival_time, costs, makespan, sum_of_costs
+from harness.testing import grid, instance
 from harness.validate import validate
 
 CORRIDOR = grid(".....", "..@..")
 
 
-def kinds(inst, paths):  # type: ignore[no-untyped-def]
+def kinds(inst: Instance, paths: Sequence[Path]) -> list[str]:
     return [v.kind for v in validate(inst, paths)]
 
 

@@ -7,12 +7,28 @@ from collections import deque
 
 import numpy as np
 import pytest
-from harness.testing import grid
 
-from harness.model import GridMap
-from harness.search import ReservationTable, astar, distance_map, mdd, space_time_astar
+from harness import Instance, SolveContext, Solver, SolverOutput, Statistic
+from harness.interfaces import Dataset
+from harness.ledger import InformationLedger
+from harness.model import Cell, GridMap
+from harness.search import (
+    DeadlineExceeded,
+    ReservationTable,
+    astar,
+    distance_map,
+    mdd,
+    mdd_indices,
+    plan_in_order,
+    space_time_astar,
+)
+from harness.testing import SMALL, Check, grid, solve
 
 MAPS = ["random-32-32-20", "den312d", "warehouse-10-20-10-2-1", "random-64-64-20"]
+
+
+def free_cells(g: GridMap) -> list[Cell]:
+    return [(int(r), int(c)) for r, c in np.argwhere(g.free)]
 
 
 def bfs(g: GridMap, goal: tuple[int, int]) -> dict[tuple[int, int], int]:
@@ -49,10 +65,10 @@ def wavefront(g: GridMap, goal: tuple[int, int]) -> np.ndarray:
 
 
 @pytest.mark.parametrize("name", MAPS)
-def test_distance_map_matches_two_other_implementations(movingai, name: str) -> None:  # type: ignore[no-untyped-def]
+def test_distance_map_matches_two_other_implementations(movingai: Dataset, name: str) -> None:
     g = movingai.load_map(name)
     rng = random.Random(name)
-    free = [tuple(map(int, rc)) for rc in np.argwhere(g.free)]
+    free = free_cells(g)
     for goal in rng.sample(free, 3):
         expected = bfs(g, goal)
         got = distance_map(g, goal)
@@ -63,10 +79,10 @@ def test_distance_map_matches_two_other_implementations(movingai, name: str) -> 
 
 
 @pytest.mark.parametrize("name", MAPS[:2])
-def test_astar_is_shortest(movingai, name: str) -> None:  # type: ignore[no-untyped-def]
+def test_astar_is_shortest(movingai: Dataset, name: str) -> None:
     g = movingai.load_map(name)
     rng = random.Random(1)
-    free = [tuple(map(int, rc)) for rc in np.argwhere(g.free)]
+    free = free_cells(g)
     for _ in range(20):
         start, goal = rng.sample(free, 2)
         path = astar(g, start, goal)
@@ -86,28 +102,40 @@ def test_astar_avoids_blocked_cells() -> None:
     assert astar(g, (0, 0), (2, 2), blocked=[(1, 0), (0, 1)]) is None
 
 
-def reference_arrival(g, start, goal, vertex, edges, forever, park, horizon, rest_after=-1, marks=None):  # type: ignore[no-untyped-def]
+def reference_arrival(
+    g: GridMap,
+    start: Cell,
+    goal: Cell,
+    vertex: set[tuple[Cell, int]],
+    edges: set[tuple[Cell, Cell, int]],
+    forever: dict[Cell, int],
+    park: bool,
+    horizon: int,
+    rest_after: int = -1,
+    marks: dict[int, Cell | None] | None = None,
+) -> int | None:
     """Breadth-first over timesteps: the first t the agent can be (and, with park, stay) at goal,
     having stepped onto it at t (or started there) and t > rest_after; ``marks`` (t -> cell)
     are cells it must be at."""
-    marks = marks or {}
+    required = marks or {}
 
-    def blocked(cell, t):  # type: ignore[no-untyped-def]
-        if marks.get(t, cell) != cell:
+    def blocked(cell: Cell, t: int) -> bool:
+        if required.get(t, cell) != cell:
             return True
         return (cell, t) in vertex or (cell in forever and t >= forever[cell])
 
     if blocked(start, 0):
         return None
 
-    def stays(t):  # type: ignore[no-untyped-def]
+    def stays(t: int) -> bool:
         return not any(blocked(goal, u) for u in range(t, horizon + 2))
 
     reach, fresh = {start}, {start}
     for t in range(horizon + 1):
         if goal in fresh and t > rest_after and (not park or stays(t)):
             return t
-        nxt, fresh = set(), set()
+        nxt: set[Cell] = set()
+        fresh = set()
         for cell in reach:
             r, c = cell
             for n in ((r, c), (r - 1, c), (r + 1, c), (r, c - 1), (r, c + 1)):
@@ -119,11 +147,13 @@ def reference_arrival(g, start, goal, vertex, edges, forever, park, horizon, res
     return None
 
 
-def random_task(rng: random.Random, rows: int, cols: int, density: float, least: int = 2):  # type: ignore[no-untyped-def]
+def random_task(
+    rng: random.Random, rows: int, cols: int, density: float, least: int = 2
+) -> tuple[GridMap, list[Cell], Cell, Cell] | None:
     """A random grid, its free cells and a start and goal on it; ``None`` when
     fewer than ``least`` cells are free."""
     g = grid(*["".join("." if rng.random() > density else "@" for _ in range(cols)) for _ in range(rows)])
-    free = [tuple(map(int, rc)) for rc in np.argwhere(g.free)]
+    free = free_cells(g)
     if len(free) < least:
         return None
     start, goal = rng.sample(free, 2)
@@ -185,7 +215,8 @@ def test_positive_constraints_match_breadth_first_reference(seed: int) -> None:
         return
     g, free, start, goal = task
     table = ReservationTable(g)
-    vertex, marks = set(), {}
+    vertex: set[tuple[Cell, int]] = set()
+    marks: dict[int, Cell | None] = {}
     for _ in range(rng.randint(0, 12)):
         cell, t = rng.choice(free), rng.randint(1, 12)
         vertex.add((cell, t))
@@ -206,9 +237,9 @@ def test_positive_constraints_match_breadth_first_reference(seed: int) -> None:
         return
     assert path is not None, f"reference reaches the goal at t={expected}"
     assert len(path) - 1 == expected
-    for t, cell in marks.items():  # an agent that does not park meets those up to its arrival only
+    for t, mark in marks.items():  # an agent that does not park meets those up to its arrival only
         if park or t < len(path):
-            assert (path[t] if t < len(path) else path[-1]) == cell
+            assert (path[t] if t < len(path) else path[-1]) == mark
     assert all((cell, t) not in vertex for t, cell in enumerate(path))
     layers = mdd(g, start, goal, expected, table) if park else None
     if layers is not None:  # every layer a landmark names is that one cell
@@ -219,8 +250,6 @@ def test_positive_constraints_match_breadth_first_reference(seed: int) -> None:
 def test_search_confined_to_the_mdd_returns_the_same_path(seed: int) -> None:
     """Given the MDD of its cheapest cost, the search returns what it returns
     without it, soft obstacles and all."""
-    from harness.search import mdd_indices
-
     rng = random.Random(5000 + seed)
     task = random_task(rng, 6, 7, 0.15, least=3)
     if task is None:
@@ -246,7 +275,8 @@ def test_park_waits_until_the_goal_is_free_for_good() -> None:
     path = space_time_astar(g, (0, 0), (0, 2), table)
     assert path is not None and len(path) - 1 == 7
     # Without parking the goal is merely visited.
-    assert len(space_time_astar(g, (0, 0), (0, 2), table, park=False)) - 1 == 2  # type: ignore[arg-type]
+    visit = space_time_astar(g, (0, 0), (0, 2), table, park=False)
+    assert visit is not None and len(visit) - 1 == 2
 
 
 def test_goal_blocked_forever_is_unreachable() -> None:
@@ -280,8 +310,6 @@ def test_unreachable_goal_returns_none_fast() -> None:
 
 
 def test_deadline_raises() -> None:
-    from harness.search import DeadlineExceeded
-
     g = grid(*["." * 30] * 30)
     table = ReservationTable(g)
     for t in range(1, 400):
@@ -315,7 +343,7 @@ def test_salt_spreads_ties_without_losing_optimality() -> None:
     assert len(routes) > 5  # many equally short routes, picked differently
 
 
-def all_paths(g: GridMap, start, goal, cost, vertex):  # type: ignore[no-untyped-def]
+def all_paths(g: GridMap, start: Cell, goal: Cell, cost: int, vertex: set[tuple[Cell, int]]) -> list[list[Cell]]:
     """Every path of exactly ``cost`` steps from start to goal avoiding (cell, t) in vertex."""
     paths = [[start]]
     for t in range(1, cost + 1):
@@ -331,11 +359,9 @@ def all_paths(g: GridMap, start, goal, cost, vertex):  # type: ignore[no-untyped
 
 @pytest.mark.parametrize("seed", range(30))
 def test_mdd_layers_are_the_cells_of_all_cheapest_paths(seed: int) -> None:
-    from harness.search import mdd
-
     rng = random.Random(seed)
     g = grid(*["".join("." if rng.random() > 0.15 else "@" for _ in range(4)) for _ in range(3)])
-    free = [tuple(map(int, rc)) for rc in np.argwhere(g.free)]
+    free = free_cells(g)
     if len(free) < 2:
         return
     start, goal = rng.sample(free, 2)
@@ -350,8 +376,8 @@ def test_mdd_layers_are_the_cells_of_all_cheapest_paths(seed: int) -> None:
         return
     cost = len(best) - 1
     layers = mdd(g, start, goal, cost, table)
-    paths = [p for p in all_paths(g, start, goal, cost, vertex)
-             if not any((goal, t) in vertex for t in range(cost, 12))]  # fmt: skip
+    stays = not any((goal, t) in vertex for t in range(cost, 12))
+    paths = all_paths(g, start, goal, cost, vertex) if stays else []
     assert layers is not None and paths
     assert layers == [{p[t] for p in paths} for t in range(cost + 1)]
     assert mdd(g, start, goal, cost - 1, table) is None if cost else True
@@ -367,3 +393,45 @@ def test_corridors_are_chains_of_two_neighbour_cells_between_open_ends() -> None
     assert corridor(g, (1, 1)) is None  # an open cell
     assert corridor(grid("@@@", "...", "@@@"), (1, 1)) is None  # both ways end in a dead end
     assert corridor(grid("...", ".@.", "..."), (1, 0)) is None  # a ring: no ends
+
+
+# The worked example of the search library's reference for plugin authors
+# (CONTRIBUTING.md): kept here, word for word, so that it keeps working.
+class InOrder(Solver):
+    """Agents plan one after another, each around the paths of those before it."""
+
+    name = "in-order"
+    statistics = (Statistic("expansions", "states space-time A* expanded"),)
+
+    def solve(self, instance: Instance, context: SolveContext) -> SolverOutput:
+        grid, table = instance.grid, ReservationTable(instance.grid)
+        paths: list[list[Cell]] = []
+        counters = {"expansions": 0}
+        for agent, (start, goal) in enumerate(zip(instance.starts, instance.goals)):
+            # Each agent is told the earlier agents' paths: one IU per (cell, timestep).
+            told = [(other, r, c, t) for other, path in enumerate(paths) for t, (r, c) in enumerate(path)]
+            context.ledger.disclose(agent, "reservation", told)
+            try:
+                path = space_time_astar(grid, start, goal, table, deadline=context.deadline, counters=counters)
+            except DeadlineExceeded:
+                return SolverOutput("timeout")
+            if path is None:
+                return SolverOutput("unsolved", message=f"agent {agent} finds no path around the others")
+            table.reserve_path(path)  # its cells, its swaps, and its goal for good from its arrival
+            paths.append(path)
+        context.stats.update(counters)
+        return SolverOutput.solved(paths)
+
+
+@pytest.mark.harness_kit(solver=InOrder)
+def test_the_worked_example_passes_the_kit(harness_check: Check) -> None:
+    harness_check()
+
+
+def test_the_worked_example_is_plan_in_order() -> None:
+    for inst in SMALL.values():
+        solved = solve(InOrder, inst)
+        ledger = InformationLedger(inst.agents)
+        assert solved.output.paths == plan_in_order(inst.grid, inst.starts, inst.goals, range(inst.agents), ledger)
+        assert solved.ledger.information_units == ledger.information_units > 0
+        assert solved.stats["expansions"] > 0

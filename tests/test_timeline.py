@@ -8,7 +8,7 @@ import random
 import numpy as np
 import pytest
 
-from harness.model import GridMap
+from harness.model import Cell, GridMap
 from harness.search import ReservationTable, space_time_astar
 from harness.search.conflicts import Conflict, detect
 from harness.search.timeline import SoftCounts, SoftObstacles, Timeline, flat_row
@@ -23,15 +23,18 @@ def random_plans(rng: random.Random, size: int, agents: int) -> list[list[tuple[
             plan = [cell]
             for _ in range(rng.randrange(0, 9)):
                 r, c = plan[-1]
-                options = [(r, c)] + [(r + dr, c + dc) for dr, dc in ((1, 0), (-1, 0), (0, 1), (0, -1))
-                                      if 0 <= r + dr < size and 0 <= c + dc < size]  # fmt: skip
+                steps = [(r + dr, c + dc) for dr, dc in ((1, 0), (-1, 0), (0, 1), (0, -1))]
+                options = [(r, c)] + [(nr, nc) for nr, nc in steps if 0 <= nr < size and 0 <= nc < size]
                 plan.append(rng.choice(options))
             plans.append(plan)
         if len({p[-1] for p in plans}) == agents:
             return plans
 
 
-def key(c: Conflict) -> tuple:  # type: ignore[type-arg]
+ConflictKey = tuple[int, str, tuple[Cell, ...], tuple[int, int], int | None]
+
+
+def key(c: Conflict) -> ConflictKey:
     return (c.time, c.kind, c.cells, c.agents, c.resting)
 
 
@@ -46,13 +49,14 @@ def test_conflicts_of_one_plan_match_pairwise_detection(seed: int) -> None:
             if other == agent:
                 continue
             lo, hi = sorted((agent, other))
+            pair = (lo, hi)
             for c in detect([plans[lo], plans[hi]]):
-                rest = None if c.resting is None else (lo, hi)[c.resting]
-                expected.add((c.time, c.kind, c.cells, (lo, hi)[c.agents[0]] if c.kind == "target" else lo,
-                              (lo, hi)[c.agents[1]] if c.kind == "target" else hi, rest))  # fmt: skip
+                rest = None if c.resting is None else pair[c.resting]
+                first, second = (pair[c.agents[0]], pair[c.agents[1]]) if c.kind == "target" else pair
+                expected.add((c.time, c.kind, c.cells, first, second, rest))
         got = {(c.time, c.kind, c.cells, *c.agents, c.resting) for c in timeline.conflicts_of(agent, plans[agent])}
         assert got == expected
-        # Against the full detection, which now names every pair.
+        # Against the full detection, which names every pair.
         assert got == {(c.time, c.kind, c.cells, *c.agents, c.resting) for c in detect(plans) if agent in c.agents}
 
 
@@ -117,7 +121,7 @@ def test_counts_carried_between_row_sets_equal_tables_built_afresh() -> None:
     plans = random_plans(rng, 4, 6)
     rows = [flat_row(p, 4, 4) for p in plans]
     counts, updated = SoftCounts(), 0
-    for step in range(60):
+    for _ in range(60):
         for _ in range(rng.choice((1, 1, 2, 5))):
             agent = rng.randrange(len(plans))
             fresh = random_plans(rng, 4, len(plans))[agent]

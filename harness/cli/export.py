@@ -55,7 +55,7 @@ def command(results: str, run_id: int | None, everything: bool, fmt: str, rle: b
                 )
             solved = [r for r in solved if r.row["scen"] is not None]
         for run in solved:
-            writer.writerow(tracker_row(run.instance, run.paths, rle))  # type: ignore[arg-type]
+            writer.writerow(tracker_row(run.instance, _paths(run), rle))
         _emit(buffer.getvalue(), out)
     else:
         lines = [json.dumps({**run_json(r.row, reused=False), "paths": r.paths}) for r in runs]
@@ -64,7 +64,12 @@ def command(results: str, run_id: int | None, everything: bool, fmt: str, rle: b
 
 def _visualizer(run: StoredRun) -> str:
     comp_time = round(1000 * run.row["runtime_s"])
-    return write_visualizer(run.instance, run.paths, run.row["solver"], comp_time)  # type: ignore[arg-type]
+    return write_visualizer(run.instance, _paths(run), run.row["solver"], comp_time)
+
+
+def _paths(run: StoredRun) -> list[list[tuple[int, int]]]:
+    assert run.paths is not None  # only runs with a solution get here
+    return run.paths
 
 
 def _emit(text: str, out: str | None) -> None:

@@ -7,7 +7,7 @@ indices (``row * width + col``) so that the hot paths index plain lists.
 from __future__ import annotations
 
 from .astar import astar
-from .conflicts import Conflict, detect, rest_time
+from .conflicts import Conflict, ConflictKind, detect, rest_time
 from .distance import distance_map, distance_table
 from .mdd import mdd, mdd_indices
 from .prioritized import plan_in_order
@@ -15,6 +15,7 @@ from .spacetime import DeadlineExceeded, ReservationTable, space_time_astar
 
 __all__ = [
     "Conflict",
+    "ConflictKind",
     "DeadlineExceeded",
     "ReservationTable",
     "astar",

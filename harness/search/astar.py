@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import heapq
-from typing import Collection
+from collections.abc import Collection
 
 from ..model import Cell, GridMap
 

@@ -10,6 +10,8 @@ from ..model import Cell, GridMap
 
 @dataclass(frozen=True)
 class Corridor:
+    """A corridor of the grid: an agent inside can only go on or back."""
+
     interior: frozenset[Cell]  # the chain of two-neighbour cells
     ends: tuple[Cell, Cell]  # the first cell past each end of the chain
     length: int  # moves from one end to the other
@@ -36,5 +38,5 @@ def corridor(grid: GridMap, cell: Cell) -> Corridor | None:
         ends.append(here)
     if ends[0] == ends[1]:
         return None  # a loop back to one cell: both ways lead out through it
-    return Corridor(frozenset(divmod(i, width) for i in interior), (divmod(ends[0], width), divmod(ends[1], width)),
-                    len(interior) + 1)  # fmt: skip
+    cells = frozenset(divmod(i, width) for i in interior)
+    return Corridor(cells, (divmod(ends[0], width), divmod(ends[1], width)), len(interior) + 1)

@@ -12,7 +12,7 @@ UNREACHABLE = -1
 
 
 def _breadth_first(grid: GridMap, goal: Cell) -> list[int]:
-    # A deque over the grid's neighbour lists: about 3x faster here than a numpy
+    # A deque over the grid's neighbour lists: faster here than a numpy
     # wavefront (one vectorised step per ring), whose per-ring overhead dominates.
     width = grid.width
     dist = [UNREACHABLE] * (grid.height * width)

@@ -31,7 +31,7 @@ def mdd_indices(grid: GridMap, start: Cell, goal: Cell, cost: int, table: Reserv
     if marks is None or any(t == 0 and index != source for t, index in marks):
         return None
     landmarks = dict(marks)
-    vertex, edge, forever = table._vertex, table._edge, table._forever  # noqa: SLF001  (same library)
+    vertex, edge, forever = table.hard_tables()
     neighbors = grid.neighbors
     forward: list[set[int]] = [{source}]
     for t in range(cost):

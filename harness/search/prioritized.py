@@ -6,7 +6,7 @@ group of agents in sequence (repair phases, large neighbourhood search).
 
 from __future__ import annotations
 
-from typing import Sequence
+from collections.abc import Sequence
 
 from ..ledger import InformationLedger
 from ..model import Cell, GridMap

@@ -12,7 +12,9 @@ from __future__ import annotations
 
 import heapq
 import time
-from typing import TYPE_CHECKING, Sequence
+from collections.abc import Collection, Mapping, Sequence
+from collections.abc import Set as AbstractSet
+from typing import TYPE_CHECKING, NamedTuple
 
 from ..model import Cell, GridMap
 from .distance import distance_table
@@ -21,8 +23,18 @@ if TYPE_CHECKING:
     from .timeline import SoftObstacles
 
 INFINITY = 1 << 60
-#: Soft-obstacle keys that do not count (see ``SoftObstacles.exempt``): none.
-NO_EXEMPT: tuple[frozenset[int], frozenset[int], int] = (frozenset(), frozenset(), -1)
+
+#: Soft obstacles as ``space_time_astar`` reads its ``avoid``: vertex keys
+#: ``t * cells + cell``, swap keys ``(t * cells + a) * cells + b``, cell -> the
+#: first timestep of a stay there for good, and the last timestep they mention.
+SoftTables = tuple[Collection[int], Collection[int], Mapping[int, int], int]
+#: Keys of one agent's own plan that do not count against it: vertex keys,
+#: swap keys, its goal (see ``SoftObstacles.exempt``).
+Exempt = tuple[AbstractSet[int], AbstractSet[int], int]
+#: No keys exempt.
+NO_EXEMPT: Exempt = (frozenset(), frozenset(), -1)
+#: No soft obstacles.
+NO_SOFT: SoftTables = (frozenset(), frozenset(), {}, 0)
 
 
 class DeadlineExceeded(Exception):
@@ -48,6 +60,7 @@ class ReservationTable:
         self.horizon = 0
 
     def block_vertex(self, cell: Cell, t: int) -> None:
+        """Forbid ``cell`` at timestep ``t``."""
         index = cell[0] * self.grid.width + cell[1]
         self._vertex.add(t * self._cells + index)
         if t > self._last.get(index, -1):
@@ -121,12 +134,14 @@ class ReservationTable:
             self.block_from(path[-1], start_time + last)
 
     def is_free(self, cell: Cell, t: int) -> bool:
+        """Whether the agent may be at ``cell`` at ``t``."""
         index = cell[0] * self.grid.width + cell[1]
         if self._landmarks.get(t, index) != index:
             return False
         return t * self._cells + index not in self._vertex and t < self._forever.get(index, INFINITY)
 
     def can_move(self, a: Cell, b: Cell, t: int) -> bool:
+        """Whether the agent may move from ``a`` at ``t`` to ``b`` at ``t + 1``."""
         width, cells = self.grid.width, self._cells
         key = (t * cells + a[0] * width + a[1]) * cells + b[0] * width + b[1]
         return key not in self._edge and self.is_free(b, t + 1)
@@ -135,7 +150,13 @@ class ReservationTable:
         """What ``space_time_astar`` reads when this table is its ``avoid``."""
         return self._vertex, self._edge, self._forever, self.horizon
 
-    exempt = NO_EXEMPT  # as an ``avoid``, every key counts
+    #: As an ``avoid``, every key counts.
+    exempt: Exempt = NO_EXEMPT
+
+    def hard_tables(self) -> tuple[set[int], set[int], dict[int, int]]:
+        """The vertex keys, edge keys and cell -> first blocked-for-good
+        timestep, as the search library's loops index them."""
+        return self._vertex, self._edge, self._forever
 
     def earliest_rest(self, goal: Cell) -> int:
         """The first timestep from which the agent may stay at ``goal`` for good;
@@ -153,6 +174,25 @@ class ReservationTable:
         if index in self._forever:
             return INFINITY
         return self._last.get(index, -1)
+
+
+class _Plan(NamedTuple):
+    """What one search works out before its loop: flat endpoints, heuristic and bounds."""
+
+    source: int
+    target: int
+    #: Exact distances to the goal, per flat cell (-1: unreachable).
+    h: list[int]
+    #: The first timestep the agent may come to rest at its goal.
+    earliest_rest: int
+    #: Landmarks still ahead: t -> the one flat cell the agent must be at then.
+    pins: dict[int, int]
+    #: ``(t, cell, distances to it)`` per landmark a parking path must meet.
+    guides: list[tuple[int, int, list[int]]]
+    #: From this timestep on every state looks the same as at the next (states merge).
+    settle: int
+    #: No state later than this is expanded.
+    limit: int
 
 
 def space_time_astar(
@@ -190,9 +230,32 @@ def space_time_astar(
     same, found without the dead ends a search under many constraints visits.
     """
     table = reservations or ReservationTable(grid)
-    width, cells = grid.width, grid.height * grid.width
+    soft = avoid.soft_tables() if avoid is not None else None
+    plan = _prepare(grid, start, goal, table, start_time, park, max_time, 0 if soft is None else soft[3])
+    if plan is None:
+        return None
+    exempt = NO_EXEMPT if avoid is None else avoid.exempt
+    parent, found, expansions = _expand(grid, plan, table, start_time, deadline, allowed, salt, soft, exempt, layers)
+    if counters is not None:
+        counters["expansions"] = counters.get("expansions", 0) + expansions
+    return None if found < 0 else _reconstruct(parent, found, plan.target, grid)
+
+
+def _prepare(
+    grid: GridMap,
+    start: Cell,
+    goal: Cell,
+    table: ReservationTable,
+    start_time: int,
+    park: bool,
+    max_time: int | None,
+    soft_horizon: int,
+) -> _Plan | None:
+    """The search's endpoints, heuristic and bounds; ``None`` when it is plain
+    that no path exists (a blocked or unreachable goal, landmarks that cannot hold)."""
     if not grid.is_free(start) or not grid.is_free(goal):
         return None
+    width, cells = grid.width, grid.height * grid.width
     source, target = start[0] * width + start[1], goal[0] * width + goal[1]
     h = distance_table(grid, goal)
     if h[source] < 0:
@@ -202,28 +265,58 @@ def space_time_astar(
         earliest_rest = max(start_time, table.earliest_rest(goal))
         if earliest_rest >= INFINITY or earliest_rest > table.latest_rest:
             return None
-    last_layer = -1 if layers is None else len(layers) - 1
+    pins = _landmarks_ahead(table, start_time, source)
+    if pins is None:
+        return None
+    # A path that stays at its goal must meet every landmark, so a state that
+    # cannot reach one in time is dropped; one that ends at its goal
+    # (``park=False``) meets those up to its end only.
+    guides = [(t, index, distance_table(grid, divmod(index, width))) for t, index in pins.items()] if park else []
+    settle = max(table.horizon, soft_horizon) + 1
+    limit = max_time if max_time is not None else settle + cells + 1
+    if park and table.latest_rest < limit:
+        limit = table.latest_rest  # no arrival later than this counts
+    return _Plan(source, target, h, earliest_rest, pins, guides, settle, limit)
+
+
+def _landmarks_ahead(table: ReservationTable, start_time: int, source: int) -> dict[int, int] | None:
+    """The table's landmarks from ``start_time`` on; ``None`` when they cannot
+    all hold or the first one is not where the agent starts."""
     marks = table.landmarks()
     if marks is None:
         return None
     pins = {t: index for t, index in marks if t >= start_time}
     if pins.get(start_time, source) != source:
         return None
-    # A path that stays at its goal must meet every landmark, so a state that
-    # cannot reach one in time is dropped; one that ends at its goal
-    # (``park=False``) meets those up to its end only.
-    guides = [(t, index, distance_table(grid, divmod(index, width))) for t, index in pins.items()] if park else []
-    vertex, edge, forever = table._vertex, table._edge, table._forever
+    return pins
+
+
+def _expand(
+    grid: GridMap,
+    plan: _Plan,
+    table: ReservationTable,
+    start_time: int,
+    deadline: float | None,
+    allowed: set[int] | None,
+    salt: int | None,
+    soft: SoftTables | None,
+    exempt: Exempt,
+    layers: Sequence[set[int]] | None,
+) -> tuple[dict[int, int], int, int]:
+    """The A* loop: ``(parents, the goal state or -1, states expanded)``.
+
+    States are ``t * stride + cell``; the extra index ``early`` is the goal
+    while a stay there began before ``earliest_rest``: staying on from such a
+    stay would come to rest too early, so only a fresh arrival ends the search.
+    """
+    source, target, h, earliest_rest, pins, guides, settle, limit = plan
+    cells = grid.height * grid.width
+    vertex, edge, forever = table.hard_tables()
     moves = grid.moves
-    soft_vertex, soft_edge, soft_forever, soft_horizon = avoid.soft_tables() if avoid is not None else (None, None, None, 0)
-    own_vertex, own_edge, own_goal = avoid.exempt if avoid is not None else NO_EXEMPT
-    settle = max(table.horizon, soft_horizon) + 1  # from here on all look the same
-    limit = max_time if max_time is not None else settle + cells + 1
-    if park and table.latest_rest < limit:
-        limit = table.latest_rest  # no arrival later than this counts
-    # States are ``t * stride + cell``; the extra index ``early`` is the goal
-    # while a stay there began before ``earliest_rest``: staying on from such a
-    # stay would come to rest too early, so only a fresh arrival ends the search.
+    avoiding = soft is not None
+    soft_vertex, soft_edge, soft_forever, _ = soft if soft is not None else NO_SOFT
+    own_vertex, own_edge, own_goal = exempt
+    last_layer = -1 if layers is None else len(layers) - 1
     early, stride = cells, cells + 1
     parent: dict[int, int] = {}
     closed: set[int] = set()
@@ -240,16 +333,7 @@ def space_time_astar(
         closed.add(key)
         parent[t * stride + here] = came_from
         if here == target:  # a fresh arrival at or after earliest_rest
-            if counters is not None:
-                counters["expansions"] = counters.get("expansions", 0) + expansions
-            path = []
-            state = t * stride + here
-            while state >= 0:
-                index = state % stride
-                path.append(divmod(target if index == early else index, width))
-                state = parent[state]
-            path.reverse()
-            return path
+            return parent, t * stride + here, expansions
         if deadline is not None and not expansions & 255 and time.monotonic() > deadline:
             raise DeadlineExceeded
         expansions += 1
@@ -289,7 +373,7 @@ def space_time_astar(
                 order = ((order ^ (order >> 15)) * 0x85EBCA77) & 0xFFFFFFFF
                 order ^= order >> 13
             met = clashes
-            if soft_vertex is not None:
+            if avoiding:
                 key = base + there
                 if key in soft_vertex and key not in own_vertex:
                     met += 1
@@ -300,9 +384,20 @@ def space_time_astar(
                     if key in soft_edge and key not in own_edge:
                         met += 1
             heapq.heappush(heap, (nt + g_left, met, -nt, order, node, state))
-    if counters is not None:
-        counters["expansions"] = counters.get("expansions", 0) + expansions
-    return None
+    return parent, -1, expansions
+
+
+def _reconstruct(parent: dict[int, int], state: int, target: int, grid: GridMap) -> list[Cell]:
+    """The cells from the first state to ``state``, following ``parent`` back."""
+    width, stride = grid.width, grid.height * grid.width + 1
+    early = stride - 1
+    path = []
+    while state >= 0:
+        index = state % stride
+        path.append(divmod(target if index == early else index, width))
+        state = parent[state]
+    path.reverse()
+    return path
 
 
 def on_course(guides: list[tuple[int, int, list[int]]], t: int, cell: int) -> bool:

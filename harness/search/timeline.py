@@ -10,13 +10,14 @@ soft obstacles for the low level from one set of plans to the next.
 
 from __future__ import annotations
 
-from typing import NamedTuple, Sequence
+from collections.abc import Collection, Sequence
+from typing import NamedTuple
 
 import numpy as np
 
 from ..model import Cell
-from .conflicts import Conflict, rest_time
-from .spacetime import NO_EXEMPT
+from .conflicts import Conflict, ConflictKind, rest_time
+from .spacetime import NO_EXEMPT, Exempt
 
 
 class Row(NamedTuple):
@@ -46,12 +47,18 @@ class SoftObstacles:
     vertex and swap keys and the goal of the one row left out, where no other
     row has them): cheaper than copying the tables per agent."""
 
-    def __init__(self, vertex: set[int], edge: set[int], forever: dict[int, int], horizon: int,
-                 exempt: tuple[frozenset[int] | set[int], frozenset[int] | set[int], int] = NO_EXEMPT) -> None:  # fmt: skip
+    def __init__(
+        self,
+        vertex: Collection[int],
+        edge: Collection[int],
+        forever: dict[int, int],
+        horizon: int,
+        exempt: Exempt = NO_EXEMPT,
+    ) -> None:
         self._tables = vertex, edge, forever, horizon
         self.exempt = exempt
 
-    def soft_tables(self) -> tuple[set[int], set[int], dict[int, int], int]:
+    def soft_tables(self) -> tuple[Collection[int], Collection[int], dict[int, int], int]:
         """The shared tables; keys in ``exempt`` do not count."""
         return self._tables
 
@@ -59,8 +66,8 @@ class SoftObstacles:
         """The tables with ``exempt`` taken out, as plain sets."""
         vertex, edge, forever, horizon = self._tables
         own_vertex, own_edge, goal = self.exempt
-        return (set(vertex) - own_vertex, set(edge) - own_edge,
-                {c: t for c, t in forever.items() if c != goal}, horizon)  # fmt: skip
+        kept_forever = {cell: t for cell, t in forever.items() if cell != goal}
+        return set(vertex) - own_vertex, set(edge) - own_edge, kept_forever, horizon
 
 
 class SoftCounts:
@@ -75,8 +82,11 @@ class SoftCounts:
         self.vertex: dict[int, int] = {}
         self.edge: dict[int, int] = {}
         self.forever: dict[int, int] = {}
+        self.horizon = 0
 
     def load(self, rows: Sequence[Row]) -> None:
+        """Make ``rows`` the current set: update the changed rows' keys, or
+        rebuild the tables when the count changed or more than a quarter did."""
         changed = [i for i, (old, new) in enumerate(zip(self.rows, rows)) if old is not new]
         if len(rows) != len(self.rows) or 4 * len(changed) > len(rows):
             self.vertex, self.edge, self.forever = {}, {}, {}
@@ -94,10 +104,10 @@ class SoftCounts:
         """Every row but ``agent``'s (``None``: every row), as ``Timeline.avoiding`` gives them."""
         vertex, edge = self.vertex, self.edge
         if agent is None:
-            return SoftObstacles(vertex, edge, self.forever, self.horizon)  # type: ignore[arg-type]
+            return SoftObstacles(vertex, edge, self.forever, self.horizon)
         row = self.rows[agent]
         exempt = ({k for k in row.vertex if vertex[k] == 1}, {k for k in row.edge if edge[k] == 1}, row.flat[-1])
-        return SoftObstacles(vertex, edge, self.forever, self.horizon, exempt)  # type: ignore[arg-type]
+        return SoftObstacles(vertex, edge, self.forever, self.horizon, exempt)
 
     def _add(self, row: Row) -> None:
         vertex, edge = self.vertex, self.edge
@@ -119,8 +129,12 @@ class SoftCounts:
 
 
 class Timeline:
-    def __init__(self, paths: Sequence[Sequence[Cell]], width: int, height: int,
-                 rows: Sequence[Row] | None = None) -> None:  # fmt: skip
+    """Plans as one array of positions (agent by timestep, padded with each
+    agent's goal); ``rows`` may pass the plans' ``Row``s already built."""
+
+    def __init__(
+        self, paths: Sequence[Sequence[Cell]], width: int, height: int, rows: Sequence[Row] | None = None
+    ) -> None:
         self.width, self.size = width, width * height
         self.rows = rows if rows is not None else [flat_row(path, width, height) for path in paths]
         self.rests = np.array([row.rest for row in self.rows], dtype=np.int64)
@@ -155,18 +169,18 @@ class Timeline:
             other, t = int(other), int(t)
             cell = divmod(int(mine[t]), width)
             if t >= rest:
-                found.append(Conflict(t, "target", (cell,), (agent, other), agent))
+                found.append(Conflict(t, ConflictKind.TARGET, (cell,), (agent, other), agent))
             elif t >= self.rests[other]:
-                found.append(Conflict(t, "target", (cell,), (other, agent), other))
+                found.append(Conflict(t, ConflictKind.TARGET, (cell,), (other, agent), other))
             else:
-                found.append(Conflict(t, "vertex", (cell,), (min(agent, other), max(agent, other))))
+                found.append(Conflict(t, ConflictKind.VERTEX, (cell,), (min(agent, other), max(agent, other))))
         swaps = (positions[:, :-1] == mine[1:]) & (positions[:, 1:] == mine[:-1]) & (mine[1:] != mine[:-1])
         swaps[agent] = False
         for other, t in zip(*np.nonzero(swaps)):
             other, t = int(other), int(t)
             here, there = divmod(int(mine[t]), width), divmod(int(mine[t + 1]), width)
             cells = (here, there) if agent > other else (there, here)
-            found.append(Conflict(t, "edge", cells, (min(agent, other), max(agent, other))))
+            found.append(Conflict(t, ConflictKind.EDGE, cells, (min(agent, other), max(agent, other))))
         found.sort(key=lambda c: (c.time, c.agents))
         return found
 

@@ -6,9 +6,10 @@ import os
 import re
 import sys
 import tomllib
+from collections.abc import Callable
 from functools import cached_property
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 from harness import Dataset, hookimpl
 from harness.errors import HarnessError
@@ -43,6 +44,17 @@ class FileDataset(Dataset):
     """A folder of ``.map`` files and ``<map>-<type>-<k>.scen`` files."""
 
     root: Path
+    manifest: dict[str, Any]
+
+    def _describe(self, manifest_name: str) -> None:
+        """Read the dataset's manifest (``datasets/<name>.toml``): the data its
+        description and defaults come from. They are the class's (``Dataset``
+        declares them per class), so they are set on the class."""
+        self.manifest = _manifest(manifest_name)
+        cls = type(self)
+        cls.description = self.manifest["description"]
+        cls.default_map = self.manifest["default_map"]
+        cls.default_agents = self.manifest.get("default_agents", Dataset.default_agents)
 
     def _files(self) -> tuple[dict[str, Path], dict[tuple[str, str, int], Path]]:
         maps: dict[str, Path] = {}
@@ -95,12 +107,9 @@ class MovingAI(FileDataset):
     name = "movingai"
 
     def __init__(self, notify: Callable[[str], None] = _say) -> None:
-        self.manifest = _manifest("movingai")
-        self.description = self.manifest["description"]
-        self.default_map = self.manifest["default_map"]
-        self.default_agents = self.manifest.get("default_agents", Dataset.default_agents)
+        super().__init__(notify)
+        self._describe("movingai")
         self.root = data_dir() / "movingai"
-        self.notify = notify
 
     def source(self) -> str:
         return os.environ.get("HARNESS_MOVINGAI_URL") or self.manifest["source"]
@@ -147,11 +156,9 @@ class Builtin(FileDataset):
 
     name = "builtin"
 
-    def __init__(self) -> None:
-        self.manifest = _manifest("builtin")
-        self.description = self.manifest["description"]
-        self.default_map = self.manifest["default_map"]
-        self.default_agents = self.manifest.get("default_agents", Dataset.default_agents)
+    def __init__(self, notify: Callable[[str], None] = _say) -> None:
+        super().__init__(notify)
+        self._describe("builtin")
         self.root = bundled_datasets() / "builtin"
 
     def info(self) -> dict[str, Any]:
