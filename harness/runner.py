@@ -86,6 +86,16 @@ class _Failed:
     peak_memory_mb: float = 0.0
 
 
+@dataclass(frozen=True)
+class _Refused:
+    """The child's report of a solver that raised ``HarnessError``: the user's
+    mistake (a bad parameter found late), not a run to store."""
+
+    message: str
+    runtime_s: float
+    peak_memory_mb: float = 0.0
+
+
 def kill_after(time_limit: float) -> float:
     """Seconds after start at which the harness kills a solver that ignores its deadline."""
     return time_limit * 1.1 + 1.0
@@ -119,7 +129,7 @@ def _solve(
     time_limit: float,
     memory_limit_mb: int | None,
     seed: int,
-) -> _Returned | _Failed:
+) -> _Returned | _Failed | _Refused:
     """Build the solver and run it, in the child; whatever it raises becomes a report."""
     ledger = InformationLedger(instance.agents)
     started = time.perf_counter()
@@ -133,6 +143,8 @@ def _solve(
         return _Failed(
             "out-of-memory", f"MemoryError above the {memory_limit_mb} MB cap", time.perf_counter() - started
         )
+    except HarnessError as error:
+        return _Refused(str(error), time.perf_counter() - started)
     except BaseException as error:  # the solver's bug, reported not raised
         lines = traceback.format_exception(error)
         text = f"{type(error).__name__}: {error}\n" + "".join(lines[-6:])
@@ -178,7 +190,7 @@ def run_isolated(
     wall_start = time.perf_counter()
     process.start()
     sender.close()
-    report: _Returned | _Failed | None = None
+    report: _Returned | _Failed | _Refused | None = None
     budget = kill_after(time_limit)
     try:
         timed_out = not receiver.poll(budget)
@@ -198,6 +210,8 @@ def run_isolated(
     wall = time.perf_counter() - wall_start
     if report is None:
         return _silent_end(process.exitcode, timed_out, budget, wall)
+    if isinstance(report, _Refused):
+        raise HarnessError(f"solver {solver_cls.name}: {report.message}")
     if isinstance(report, _Failed):
         return RunResult(report.status, report.runtime_s, error=report.error, peak_memory_mb=report.peak_memory_mb)
     return _judge(instance, report, time_limit)

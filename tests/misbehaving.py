@@ -5,14 +5,16 @@ from __future__ import annotations
 import os
 import signal
 import time
-from typing import Callable
+from collections.abc import Callable
 
 from harness import Instance, Parameter, SolveContext, Solver, SolverOutput, hookimpl
+from harness.errors import HarnessError
 from harness_pp import PrioritizedPlanning
 
 
 class Chaos(Solver):
-    """Misbehaves according to the agent count: 1 crash, 2 hang, 3 hog memory, 4 lie, 6 segfault, else solve."""
+    """Misbehaves according to the agent count: 1 crash, 2 hang, 3 hog memory, 4 lie, 6 segfault,
+    7 refuse its parameters only once solving (a user's mistake found late), else solve."""
 
     name = "chaos"
     version = "1"
@@ -34,6 +36,8 @@ class Chaos(Solver):
             return SolverOutput.solved(paths)
         if n == 6:
             os.kill(os.getpid(), signal.SIGSEGV)
+        if n == 7:
+            raise HarnessError(f"--param nap={self.params['nap']}: not enough sleep for seven agents")
         if self.params["nap"]:
             time.sleep(self.params["nap"])  # then answers late, ignoring the deadline
             context = SolveContext(context.deadline + 3600, context.time_limit, context.seed, context.ledger)

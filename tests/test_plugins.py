@@ -44,6 +44,17 @@ def test_register_solvers(registered, tmp_path: Path) -> None:  # type: ignore[n
     assert json.loads(result.stdout)["status"] == "solved"
 
 
+def test_a_harness_error_inside_solve_is_the_users_not_a_stored_run(registered, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    registered(misbehaving, "misbehaving")
+    out = tmp_path / "r.db"
+    args = ["run", "--solver", "chaos", "--dataset", "builtin", "--agents", "5,7", "--out", str(out)]
+    result = CliRunner().invoke(build(), args)
+    assert result.exit_code == 2
+    assert result.stderr.splitlines()[-1] == "Error: solver chaos: --param nap=0.0: not enough sleep for seven agents"
+    with ResultStore(out) as store:
+        assert [r["agents"] for r in store.runs()] == [5]  # the 5-agent run is kept, the refused one not stored
+
+
 class CountingMeter(Meter):
     name = "moves"
 
