@@ -107,3 +107,48 @@ def test_a_ledger_stored_before_disclosure_times_still_loads() -> None:
     ledger = InformationLedger(3)
     ledger.disclose(2, "occupancy", [(0, 1, 1, -1)], at=9)
     assert [d.at for d in InformationLedger.from_arrays(ledger.to_arrays())] == [9]
+
+
+# The runs table as stores were first written: the ledger meter's figures had fixed columns.
+FIRST_LAYOUT = (
+    "run_key TEXT UNIQUE NOT NULL, solver TEXT NOT NULL, solver_version TEXT NOT NULL, params TEXT NOT NULL, "
+    "harness_version TEXT NOT NULL, central INTEGER NOT NULL, dataset TEXT NOT NULL, map TEXT NOT NULL, "
+    "scen_type TEXT, scen INTEGER, seed INTEGER, agents INTEGER NOT NULL, solver_seed INTEGER NOT NULL, "
+    "time_limit REAL NOT NULL, memory_limit_mb INTEGER, status TEXT NOT NULL, makespan INTEGER, "
+    "sum_of_costs INTEGER, information_units INTEGER, iu_by_kind TEXT, iu_per_agent_mean REAL, "
+    "iu_per_agent_max INTEGER, iu_exposed_max INTEGER, runtime_s REAL NOT NULL, peak_memory_mb REAL, error TEXT, "
+    "violations TEXT, stats TEXT, metrics TEXT, solution BLOB, ledger BLOB, recorded_at TEXT NOT NULL, host TEXT"
+)
+
+
+def test_a_store_in_the_first_layout_loads_and_takes_new_runs(tmp_path: Path) -> None:
+    import sqlite3
+
+    from harness import read_results
+    from harness.testing.fixtures import harness
+
+    path = tmp_path / "old.db"
+    db = sqlite3.connect(path)
+    db.execute("CREATE TABLE meta (key TEXT PRIMARY KEY, value TEXT NOT NULL)")
+    db.execute("INSERT INTO meta VALUES ('format_version', '1')")
+    db.execute(f"CREATE TABLE runs (id INTEGER PRIMARY KEY, {FIRST_LAYOUT})")
+    metrics = '{"information_units": 12, "iu_by_kind": {"static-cells": 5, "occupancy": 7}, "iu_per_agent_mean": 6.0}'
+    db.execute(
+        "INSERT INTO runs (run_key, solver, solver_version, params, harness_version, central, dataset, map, "
+        "scen_type, scen, seed, agents, solver_seed, time_limit, status, makespan, sum_of_costs, information_units, "
+        "iu_by_kind, runtime_s, stats, metrics, recorded_at) VALUES ('k', 'icmapf', '0.9', '{}', '0.1.0', 0, "
+        "'builtin', 'lab-6x6', NULL, NULL, 3, 2, 0, 60.0, 'solved', 6, 11, 12, '{}', 0.5, '{}', ?, 'then')",
+        (metrics,),
+    )
+    db.commit()
+    db.close()
+    frame = read_results(path)
+    assert frame.loc[0, "information_units"] == 12
+    assert (frame.loc[0, "iu.static-cells"], frame.loc[0, "iu.occupancy"]) == (5, 7)
+    assert harness("table", str(path), "--metrics", "SR,IU", "--format", "csv").stdout.splitlines()[1] == (
+        "lab-6x6,2,100,12.0"
+    )
+    done = harness("run", "--solver", "pp", "--dataset", "builtin", "--agents", "2", "--out", str(path))
+    assert done.exit_code == 0, done.output
+    both = read_results(path)
+    assert list(both["solver"]) == ["icmapf", "pp"] and both.loc[1, "information_units"] >= 0
