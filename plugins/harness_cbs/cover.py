@@ -19,14 +19,14 @@ def vertex_cover(edges: list[tuple[int, int]], memo: dict[frozenset[tuple[int, i
     return weighted_cover({edge: 1 for edge in edges}, memo)
 
 
-def weighted_cover(weights: dict[tuple[int, int], int], memo: dict[frozenset[tuple[int, int, int]], int] | None = None) -> int:
+def weighted_cover(
+    weights: dict[tuple[int, int], int], memo: dict[frozenset[tuple[int, int, int]], int] | None = None
+) -> int:
     """Least ``sum x`` with ``x_u + x_v >= w`` on every edge, summed over the
     graph's components; a component too big to search exactly gets a greedy
     matching's weight instead: its edges share no end, so it is still a lower bound.
     ``memo`` keeps each component's value by its weighted edges: a node's
-    children share every component but the replanned agent's (random-32-32-20,
-    60 agents, scenario 5, 40 s: 49,616 nodes with it, 45,024 without; splitting
-    free pairs first, which leaves larger conflict graphs, 26,824 and 6,763)."""
+    children share every component but the replanned agent's."""
     neighbours: dict[int, dict[int, int]] = defaultdict(dict)
     for (u, v), w in weights.items():
         neighbours[u][v] = max(w, neighbours[u].get(v, 0))
@@ -109,8 +109,11 @@ def _residual_matching(free: list[int], neighbours: dict[int, dict[int, int]], n
     for u in free:
         if u in used:
             continue
-        options = [(w - needs[u] - needs[v], v) for v, w in neighbours[u].items()
-                   if v in needs and v not in used and v != u and w > needs[u] + needs[v]]  # fmt: skip
+        options = [
+            (w - needs[u] - needs[v], v)
+            for v, w in neighbours[u].items()
+            if v in needs and v not in used and v != u and w > needs[u] + needs[v]
+        ]
         if options:
             gain, v = max(options)
             used.update((u, v))

@@ -6,22 +6,23 @@ is a lower bound that is met: the plans are optimal together.
 
 Where the instance falls apart into groups that barely interact, each CBS is
 small and the constraint tree never multiplies one group's choices by
-another's (random-32-32-20, 50 agents, scenario 1: 32 s against 103 s for one
-CBS over all 50, largest group 26). Where one large group forms early, the
-smaller searches before it are time spent for nothing (scenario 3: 17.6 s
-against 1.1 s).
+another's. Where one large group forms early, the smaller searches before it
+are time spent for nothing.
 """
 
 from __future__ import annotations
 
-from typing import Any, Callable
+from dataclasses import replace
+from typing import Any
 
 from harness import Instance
 from harness.model import Cell
 from harness.search.conflicts import Conflict, detect, rest_time
 from harness.search.timeline import Row, flat_row
 
-from .search import CBS, Constraint, search_stats
+from .constraints import Constraint, ConstraintKind, Constraints
+from .search import CBS, Shared, search_stats, sub_instance
+from .settings import Settings
 
 REPLAN_NODES = 2000  # constraint-tree nodes a group may spend on finding a plan around another group
 
@@ -29,11 +30,12 @@ Group = tuple[int, ...]
 
 
 class Independence:
-    """``make(group, max_nodes, top)`` gives a CBS over ``group``'s agents,
-    sharing one cache, its ids those of the whole instance."""
+    """Independence detection over ``instance``: one CBS per group, each with
+    ``settings`` and sharing ``shared`` (one ledger, deadline and cache), its
+    ids those of the whole instance; their statistics add up in ``stats``."""
 
-    def __init__(self, instance: Instance, make: Callable[[Group, int | None, bool], CBS], stats: dict[str, Any]) -> None:
-        self.instance, self.make, self.stats = instance, make, stats
+    def __init__(self, instance: Instance, settings: Settings, shared: Shared, stats: dict[str, Any]) -> None:
+        self.instance, self.settings, self.shared, self.stats = instance, settings, shared, stats
         self.plans: dict[int, list[Cell]] = {}
         self.group_of: dict[int, Group] = {}
         stats.update(search_stats(), id_merges=0, id_replans=0, id_largest_group=1)
@@ -60,13 +62,18 @@ class Independence:
             if not self._solve(self._merged(meetings, first + second)):
                 return None
 
+    def _search(self, group: Group, max_nodes: int | None = None, top: bool = True) -> CBS:
+        """A fresh CBS over ``group``, with its own bound on nodes if ``max_nodes``."""
+        settings = self.settings if max_nodes is None else replace(self.settings, max_nodes=max_nodes)
+        search = CBS(sub_instance(self.instance, group), settings, self.shared, {}, ids=group, top=top)
+        search.external = self._rows_outside(group)
+        return search
+
     def _merged(self, meetings: list[Conflict], merging: Group) -> Group:
         """``merging`` and, going through the current ``meetings`` in time order,
-        every group whose plans meet one already taken in. Taking in one
-        group at a time solved a group grown by one agent afresh each time
-        (random-32-32-20, 50 agents, scenario 5: groups of 20, 21 and 22 agents
-        one after the other, 30-40 s each, and a timeout; all at once: solved,
-        largest group 28, in about 65 s)."""
+        every group whose plans meet one already taken in (all at once: taking
+        in one group at a time solves a group grown by one agent afresh each
+        time)."""
         merged = set(merging)
         for conflict in meetings:
             a, b = conflict.agents
@@ -77,8 +84,7 @@ class Independence:
     def _solve(self, group: Group) -> bool:
         """Plan ``group`` alone, optimally, breaking ties by meeting the other
         groups' plans least; ``False`` if it has no plan at all."""
-        search = self.make(group, None, True)
-        search.external = self._rows_outside(group)
+        search = self._search(group)
         try:
             found = search.solve()
         finally:  # a search cut off by the deadline still counts
@@ -94,15 +100,17 @@ class Independence:
         """Another plan for ``group`` at the same cost that keeps clear of
         ``other``'s plans (within ``REPLAN_NODES``), taken if found."""
         cost = sum(rest_time(self.plans[a]) for a in group)
-        search = self.make(group, REPLAN_NODES, False)
-        search.external = self._rows_outside(group)
+        search = self._search(group, REPLAN_NODES, top=False)
         search.cap = cost
-        constraints = tuple(self._clear_of(agent, other) for agent in group)
+        clear = self._clear_of(other)  # the same for every agent of the group
+        constraints = tuple(clear + self._rest_after_passing(agent, other) for agent in group)
         try:
-            paths = [search._plan(local, constraint, None) for local, constraint in enumerate(constraints)]
-            if any(path is None for path in paths):
+            # Every agent is planned (and told its constraints) before any failure counts.
+            paths = [search.plan(local, constraint, None) for local, constraint in enumerate(constraints)]
+            planned = [path for path in paths if path is not None]
+            if len(planned) < len(paths):
                 return False
-            found, _ = search.search(constraints, paths)  # type: ignore[arg-type]
+            found, _ = search.search(constraints, planned)
         finally:
             self._count(search.stats)
         if found is None or sum(rest_time(p) for p in found) != cost:
@@ -111,26 +119,31 @@ class Independence:
             self.plans[agent] = path
         return True
 
-    def _clear_of(self, agent: int, other: Group) -> tuple[Constraint, ...]:
-        """Constraints keeping ``agent`` off every cell and swap of ``other``'s
-        plans, and from resting at its goal before they have all passed it."""
-        goal = self.instance.goals[agent]
+    def _clear_of(self, other: Group) -> Constraints:
+        """Constraints keeping an agent off every cell and swap of ``other``'s plans."""
         found: list[Constraint] = []
-        passes: tuple[int, int] | None = None  # (last time another plan is on our goal, whose)
         for x in other:
             path = self.plans[x]
             rest = rest_time(path)
             for t in range(rest):
-                found.append(("v", x, path[t], t, None))
+                found.append(Constraint(ConstraintKind.VERTEX, x, path[t], t))
                 if path[t + 1] != path[t]:
-                    found.append(("e", x, path[t + 1], t, path[t]))
-            found.append(("from", x, path[rest], rest, None))
-            for t, cell in enumerate(path):
+                    found.append(Constraint(ConstraintKind.EDGE, x, path[t + 1], t, path[t]))
+            found.append(Constraint(ConstraintKind.VERTEX_FROM, x, path[rest], rest))
+        return tuple(found)
+
+    def _rest_after_passing(self, agent: int, other: Group) -> Constraints:
+        """A constraint keeping ``agent`` from resting at its goal before
+        ``other``'s plans have all passed it, if one passes it."""
+        goal = self.instance.goals[agent]
+        passes: tuple[int, int] | None = None  # (last time another plan is on our goal, whose)
+        for x in other:
+            for t, cell in enumerate(self.plans[x]):
                 if cell == goal and (passes is None or t > passes[0]):
                     passes = (t, x)
-        if passes is not None:
-            found.append(("rest", passes[1], goal, passes[0], None))
-        return tuple(found)
+        if passes is None:
+            return ()
+        return (Constraint(ConstraintKind.REST_AFTER, passes[1], goal, passes[0]),)
 
     def _rows_outside(self, group: Group) -> list[Row]:
         grid, inside = self.instance.grid, set(group)

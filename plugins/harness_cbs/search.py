@@ -11,7 +11,7 @@ meeting the other agents' paths least), conflict prioritisation through MDDs
 (vertex covers of the cardinal conflict graph, weighted by each pair's extra
 cost or not; ``cover.py``) or WDG raised to small conflict groups' joint extra
 costs (``groups``: a CBS over each group, which also yields a solution when the
-groups' plans fit together), and corridor and rectangle reasoning
+groups' plans fit together; ``joint.py``), and corridor and rectangle reasoning
 (``symmetry.py``).
 """
 
@@ -21,7 +21,7 @@ import heapq
 import itertools
 import time
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, assert_never
 
 from harness import InformationLedger, Instance
 from harness.model import Cell
@@ -29,26 +29,25 @@ from harness.search import DeadlineExceeded, ReservationTable, mdd, mdd_indices,
 from harness.search.conflicts import Conflict, at, detect, rest_time
 from harness.search.timeline import Row, SoftCounts, SoftObstacles, Timeline, flat_row
 
-from .choice import Prioritiser
+from .choice import BY_CARDINAL_AGENTS, ConflictClass, Prioritiser
+from .constraints import Branch, Constraint, ConstraintKind, Constraints, branches, disclosed_cells, reservation_table
 from .cover import vertex_cover, weighted_cover
-from .joint import UNSOLVABLE, JointCosts
-from .symmetry import barrier_cells, corridor_split, rectangle_split
+from .joint import UNSOLVABLE, groups_bound, pair_delta
+from .settings import Choice, Heuristic, Settings
+from .symmetry import corridor_split, rectangle_split
 
-# A constraint: (kind, about, cell, t, to): "v" keep off cell at t; "e" do not
-# move cell -> to between t and t+1; "from" keep off cell from t on; "rest" do
-# not come to rest at the goal (cell) at t or before; "by" come to rest there by t;
-# "range" keep off cell at every timestep 0..t (corridor reasoning); "bar" keep
-# off each cell of the segment cell..to at t, t+1, ... (rectangle reasoning);
-# "pv" be at cell at t, "pe" move cell -> to between t and t+1 (disjoint splitting).
-Constraint = tuple[str, int, Cell, int, Cell | None]
-CLASSES = ("non-cardinal", "semi-cardinal", "cardinal")
-
-
+Pair = tuple[int, int]
+Plans = list[list[Cell]]
+# The cheapest plans found (None if none) and their cost, or a lower bound on it.
+SearchResult = tuple[Plans | None, int]
+# A node and the agents whose constraints its child changed.
+Parent = tuple["Node", tuple[int, ...]]
 
 
 def search_stats() -> dict[str, Any]:
     """The counters every search starts from (independence detection adds its groups' into one set)."""
-    return dict(hl_expanded=0, hl_generated=0, ll_calls=0, bypasses=0, conflicts=dict.fromkeys(CLASSES[::-1], 0))
+    conflicts = {rank.label: 0 for rank in reversed(ConflictClass)}
+    return dict(hl_expanded=0, hl_generated=0, ll_calls=0, bypasses=0, conflicts=conflicts)
 
 
 class NodeLimit(Exception):
@@ -60,132 +59,148 @@ class Caches:
     """What a CBS and the smaller CBSs it runs for groups of its agents share,
     keyed by agent ids of the whole instance."""
 
-    deltas: dict[tuple, tuple[int, tuple[list[Cell], ...] | None]] = field(default_factory=dict)
-    groups: dict[tuple, tuple[int, tuple[list[Cell], ...] | None]] = field(default_factory=dict)
-    mdds: dict[tuple, list[set[Cell]] | None] = field(default_factory=dict)
+    deltas: dict[tuple[Any, ...], tuple[int, tuple[list[Cell], ...] | None]] = field(default_factory=dict)
+    groups: dict[tuple[Any, ...], tuple[int, tuple[list[Cell], ...] | None]] = field(default_factory=dict)
+    mdds: dict[tuple[int, Constraints, int], list[set[Cell]] | None] = field(default_factory=dict)
     outside: dict[frozenset[Cell], set[int]] = field(default_factory=dict)  # free cells outside a corridor
     # Per agent, constraint sets under which it has no path at all: so has any superset.
     dead_ends: dict[int, list[frozenset[Constraint]]] = field(default_factory=dict)
     # An agent's cheapest cost under a constraint set, once searched, and then
     # the flat MDD of that cost, which confines its later searches.
-    costs: dict[tuple[int, tuple[Constraint, ...]], int] = field(default_factory=dict)
-    layers: dict[tuple[int, tuple[Constraint, ...]], list[set[int]] | None] = field(default_factory=dict)
+    costs: dict[tuple[int, Constraints], int] = field(default_factory=dict)
+    layers: dict[tuple[int, Constraints], list[set[int]] | None] = field(default_factory=dict)
     # Vertex covers of conflict-graph components: siblings share all but one agent's pairs.
     covers: dict[frozenset[tuple[int, int, int]], int] = field(default_factory=dict)
     counters: dict[str, int] = field(default_factory=lambda: {"expansions": 0})
 
 
+@dataclass(frozen=True)
+class Shared:
+    """What every search of one run shares: the ledger its constraints are
+    metered in, the deadline, and the caches."""
+
+    ledger: InformationLedger
+    deadline: float
+    caches: Caches = field(default_factory=Caches)
+
+
 @dataclass
 class Node:
-    constraints: tuple[tuple[Constraint, ...], ...]
-    paths: list[list[Cell]]
+    constraints: tuple[Constraints, ...]
+    paths: Plans
     rows: list[Row]  # each path as a timeline row (``flat_row``)
     cost: int
     conflicts: list[Conflict]
     h: int = 0
-    classes: list[int] = field(default_factory=list)  # CLASSES index of each conflict (improved variant)
-    weights: dict[tuple[int, int], int] = field(default_factory=dict)  # WDG weight of each conflicting pair
+    classes: list[ConflictClass] = field(default_factory=list)  # of each conflict (improved variant)
+    weights: dict[Pair, int] = field(default_factory=dict)  # WDG weight of each conflicting pair
 
 
-class CBS(JointCosts):
+def sub_instance(instance: Instance, group: tuple[int, ...]) -> Instance:
+    """Just ``group``'s agents of ``instance``."""
+    return Instance(instance.grid, tuple(instance.starts[a] for a in group), tuple(instance.goals[a] for a in group))
+
+
+def agent_pair(conflict: Conflict) -> Pair:
+    a, b = conflict.agents
+    return (a, b) if a < b else (b, a)
+
+
+class CBS:
     """One constraint-tree search. ``ids`` names, in the whole instance, the
     agents of ``instance`` (a group's CBS searches a sub-instance); constraints,
-    the ledger and the caches always use those ids."""
+    the ledger and the caches always use those ids. Only the ``top`` search
+    of a run raises ``NodeLimit``; the others return their open bound."""
 
-    def __init__(self, instance: Instance, ledger: InformationLedger, deadline: float, stats: dict[str, Any],
-                 improved: bool, max_nodes: int, heuristic: str = "wdg", corridors: bool = True,
-                 rectangles: bool = True, ids: tuple[int, ...] | None = None, caches: Caches | None = None,
-                 disjoint: bool = True, top: bool | None = None, adaptive: bool = True) -> None:  # fmt: skip
-        self.instance, self.ledger, self.deadline, self.stats = instance, ledger, deadline, stats
-        self.improved, self.max_nodes, self.heuristic, self.corridors = improved, max_nodes, heuristic, corridors
-        self.rectangles, self.disjoint = rectangles, disjoint and improved
+    def __init__(
+        self,
+        instance: Instance,
+        settings: Settings,
+        shared: Shared,
+        stats: dict[str, Any] | None = None,
+        *,
+        ids: tuple[int, ...] | None = None,
+        top: bool = True,
+    ) -> None:
+        self.instance = instance
+        self.settings = settings
+        self.shared = shared
+        self.ledger: InformationLedger = shared.ledger
+        self.deadline: float = shared.deadline
+        self.caches: Caches = shared.caches
+        self.counters = shared.caches.counters
+        self.stats: dict[str, Any] = {} if stats is None else stats
         self.ids = ids if ids is not None else tuple(range(instance.agents))
-        self.top = caches is None if top is None else top  # a group's search shares its caller's caches
-        self.caches = caches or Caches()
-        self.counters = self.caches.counters
-        self.incumbent: tuple[int, list[list[Cell]]] | None = None  # a known solution (groups heuristic)
+        self.top = top
+        # The settings a node reads, as plain attributes.
+        self.improved = settings.improved
+        self.max_nodes = settings.max_nodes
+        self.heuristic = settings.heuristic
+        self.corridors = self.improved and settings.corridor
+        self.rectangles = self.improved and settings.rectangle
+        self.disjoint = self.improved and settings.disjoint
         self.soft = SoftCounts()  # the avoidance table, carried from node to node
         self.external: list[Row] = []  # rows of agents outside this search, avoided softly
         self.cap: int | None = None  # stop once no solution can cost this or less
-        self.prioritiser = Prioritiser(adaptive)
-        stats.update(search_stats())
+        self.prioritiser = Prioritiser(settings.choice is Choice.ADAPTIVE)
+        self.incumbent: tuple[int, Plans] | None = None  # a solution the groups heuristic found, and its cost
+        self.stats.update(search_stats())
 
-    def solve(self) -> list[list[Cell]] | None:
+    def for_group(self, group: tuple[int, ...], settings: Settings, stats: dict[str, Any]) -> CBS:
+        """A search over ``group`` (indices into this search's agents), sharing this one's caches."""
+        return type(self)(
+            sub_instance(self.instance, group),
+            settings,
+            self.shared,
+            stats,
+            ids=tuple(self.ids[a] for a in group),
+            top=False,
+        )
+
+    def solve(self) -> Plans | None:
+        paths = self._root_paths()
+        if paths is None:
+            return None
+        found, _ = self.search(tuple(() for _ in paths), paths)
+        return found
+
+    def _root_paths(self) -> Plans | None:
+        """Each agent planned alone, breaking ties (improved variant) by meeting
+        the agents outside and those planned before it least."""
         grid = self.instance.grid
-        paths: list[list[Cell]] = []
-        rows = list(self.external)  # the agents outside, then those planned so far
+        paths: Plans = []
+        rows = list(self.external)
         for agent in range(self.instance.agents):
             avoid = None
             if rows and self.improved:
                 counts = SoftCounts()
                 counts.load(rows)
                 avoid = counts.view(None)
-            path = self._plan(agent, (), avoid)
+            path = self.plan(agent, (), avoid)
             if path is None:
                 return None
             paths.append(path)
             rows.append(flat_row(path, grid.width, grid.height))
-        found, _ = self.search(tuple(() for _ in paths), paths)
-        return found
+        return paths
 
-    def search(self, constraints: tuple[tuple[Constraint, ...], ...],
-               paths: list[list[Cell]]) -> tuple[list[list[Cell]] | None, int]:  # fmt: skip
+    def search(self, constraints: tuple[Constraints, ...], paths: Plans) -> SearchResult:
         """The cheapest plans under ``constraints`` from a root whose ``paths`` are
         each agent's cheapest under them, and their cost. Past ``max_nodes``
-        the top search raises ``NodeLimit``; a group's search returns ``None``
-        and the least f still open, a lower bound on that cost."""
+        the top search raises ``NodeLimit``; another returns ``None`` and the
+        least f still open, a lower bound on that cost."""
         grid = self.instance.grid
         root = self._node(constraints, paths, [flat_row(p, grid.width, grid.height) for p in paths], detect(paths))
         counter = itertools.count()
         heap = [(root.cost + root.h, len(root.conflicts), next(counter), root)]
         while heap:
             f, _, _, node = heapq.heappop(heap)
-            if time.monotonic() > self.deadline:
-                raise DeadlineExceeded
-            if self.cap is not None and f > self.cap:
-                return None, f
-            if self.incumbent is not None and self.incumbent[0] <= f:
-                return self._done(self.incumbent[1])
-            if not node.conflicts:
-                return self._done(node.paths)
-            if self.stats["hl_generated"] > self.max_nodes:
-                if self.top:
-                    raise NodeLimit
-                return None, f
+            ended = self._ended(f, node)
+            if ended is not None:
+                return ended
             self.stats["hl_expanded"] += 1
-            conflict = self._choose(node)
-            children = []
-            bypassed: tuple[Node, tuple[int, ...]] | None = None
-            # One index of the node's plans serves both branches: each replans one
-            # agent against it and checks only that agent's new plan.
-            timeline = Timeline(node.paths, grid.width, grid.height, node.rows)
-            if self.improved:
-                self.soft.load(node.rows + self.external if self.external else node.rows)
-            for agent, constraint, kept in self._split(node, conflict):
-                constraints = list(node.constraints)
-                constraints[agent] = constraints[agent] + (constraint,)
-                if kept is not None:  # a constraint the other agent's current path already meets
-                    constraints[kept[0]] = constraints[kept[0]] + (kept[1],)
-                path = self._plan(agent, constraints[agent], self.soft.view(agent) if self.improved else None)
-                if path is None:
-                    continue
-                paths, rows = list(node.paths), list(node.rows)
-                paths[agent], rows[agent] = path, flat_row(path, grid.width, grid.height)
-                others = [c for c in node.conflicts if agent not in c.agents]
-                found = sorted(others + timeline.conflicts_of(agent, path), key=lambda c: (c.time, c.agents))
-                cost = node.cost - node.rows[agent].rest + rows[agent].rest
-                if self.improved and cost == node.cost and len(found) < len(node.conflicts):
-                    # Bypass: the same cost with fewer conflicts; keep it instead of branching.
-                    before = Node(node.constraints, node.paths, node.rows, node.cost, node.conflicts,
-                                  classes=node.classes, weights=node.weights)  # fmt: skip
-                    node.paths, node.rows, node.conflicts = paths, rows, found
-                    self.stats["bypasses"] += 1
-                    bypassed = (before, (agent,))  # the classes and weights the node keeps
-                    break
-                changed = (agent,) if kept is None else (agent, kept[0])
-                children.append(self._node(tuple(constraints), paths, rows, found, f, (node, changed)))
-            if bypassed:
-                node.h = max(self._heuristic(node, bypassed), f - node.cost) if self.improved else 0
+            children, bypassed = self._expand(node, f)
+            if bypassed is not None:
+                node.h = max(self._heuristic(node, bypassed), f - node.cost)
                 heapq.heappush(heap, (node.cost + node.h, len(node.conflicts), next(counter), node))
                 continue
             if self.improved:
@@ -197,15 +212,86 @@ class CBS(JointCosts):
             return self._done(self.incumbent[1])
         return None, UNSOLVABLE
 
-    def _done(self, paths: list[list[Cell]]) -> tuple[list[list[Cell]], int]:
+    def _ended(self, f: int, node: Node) -> SearchResult | None:
+        """The search's result if it ends at ``node`` (popped with ``f``), else ``None``."""
+        if time.monotonic() > self.deadline:
+            raise DeadlineExceeded
+        if self.cap is not None and f > self.cap:
+            return None, f
+        incumbent = self.incumbent
+        if incumbent is not None and incumbent[0] <= f:
+            return self._done(incumbent[1])
+        if not node.conflicts:
+            return self._done(node.paths)
+        if self.stats["hl_generated"] > self.max_nodes:
+            if self.top:
+                raise NodeLimit
+            return None, f
+        return None
+
+    def _done(self, paths: Plans) -> tuple[Plans, int]:
         self.stats["ll_expansions"] = self.counters["expansions"]
         return paths, sum(rest_time(p) for p in paths)
 
     # --- nodes and branching -----------------------------------------------------------------
 
-    def _node(self, constraints: tuple[tuple[Constraint, ...], ...], paths: list[list[Cell]],
-              rows: list[Row], conflicts: list[Conflict], parent_f: int = 0,
-              parent: tuple[Node, tuple[int, ...]] | None = None) -> Node:  # fmt: skip
+    def _expand(self, node: Node, f: int) -> tuple[list[Node], Parent | None]:
+        """The children of ``node`` (popped with ``f``), or, where a child
+        bypasses it, no children and the node as it was before (the node now
+        holding the child's plans)."""
+        grid = self.instance.grid
+        conflict = self._choose(node)
+        children = []
+        # One index of the node's plans serves both branches: each replans one
+        # agent against it and checks only that agent's new plan.
+        timeline = Timeline(node.paths, grid.width, grid.height, node.rows)
+        if self.improved:
+            self.soft.load(node.rows + self.external if self.external else node.rows)
+        for agent, constraint, kept in self._split(node, conflict):
+            constraints = list(node.constraints)
+            constraints[agent] = constraints[agent] + (constraint,)
+            if kept is not None:  # a constraint the other agent's current path already meets
+                constraints[kept[0]] = constraints[kept[0]] + (kept[1],)
+            path = self.plan(agent, constraints[agent], self.soft.view(agent) if self.improved else None)
+            if path is None:
+                continue
+            paths, rows = list(node.paths), list(node.rows)
+            paths[agent], rows[agent] = path, flat_row(path, grid.width, grid.height)
+            others = [c for c in node.conflicts if agent not in c.agents]
+            found = sorted(others + timeline.conflicts_of(agent, path), key=lambda c: (c.time, c.agents))
+            cost = node.cost - node.rows[agent].rest + rows[agent].rest
+            if self.improved and cost == node.cost and len(found) < len(node.conflicts):
+                return [], self._bypass(node, agent, paths, rows, found)
+            changed = (agent,) if kept is None else (agent, kept[0])
+            children.append(self._node(tuple(constraints), paths, rows, found, f, (node, changed)))
+        return children, None
+
+    def _bypass(self, node: Node, agent: int, paths: Plans, rows: list[Row], found: list[Conflict]) -> Parent:
+        """Keep a child of the same cost with fewer conflicts instead of
+        branching: ``node`` takes its plans (not its constraints). Returns the
+        node as it was, whose classes and weights the node keeps."""
+        before = Node(
+            node.constraints,
+            node.paths,
+            node.rows,
+            node.cost,
+            node.conflicts,
+            classes=node.classes,
+            weights=node.weights,
+        )
+        node.paths, node.rows, node.conflicts = paths, rows, found
+        self.stats["bypasses"] += 1
+        return before, (agent,)
+
+    def _node(
+        self,
+        constraints: tuple[Constraints, ...],
+        paths: Plans,
+        rows: list[Row],
+        conflicts: list[Conflict],
+        parent_f: int = 0,
+        parent: Parent | None = None,
+    ) -> Node:
         """A node; its f is at least its parent's (path-max: its solutions are
         some of the parent's, so the parent's bound holds for them too).
         ``parent`` (the node and the agents whose constraints the child
@@ -215,34 +301,43 @@ class CBS(JointCosts):
             node.h = max(self._heuristic(node, parent), parent_f - node.cost)
         return node
 
-    def _split(self, node: Node, conflict: Conflict) -> list[tuple[int, Constraint, tuple[int, Constraint] | None]]:
-        """Corridor or rectangle reasoning where it applies (improved variant), else ``_branches``."""
+    def _split(self, node: Node, conflict: Conflict) -> list[Branch]:
+        """Rectangle or corridor reasoning where it applies (improved variant), else ``branches``."""
         ids = self.ids
-        if self.improved and self.rectangles:
+        if self.rectangles:
             barriers = rectangle_split(conflict, node.paths)
             if barriers is not None:
                 self.stats["rectangle_splits"] = self.stats.get("rectangle_splits", 0) + 1
                 (a, (first_a, last_a, t_a)), (b, (first_b, last_b, t_b)) = barriers
-                return [(a, ("bar", ids[b], first_a, t_a, last_a), None), (b, ("bar", ids[a], first_b, t_b, last_b), None)]
-        if self.improved and self.corridors:
+                return [
+                    Branch(a, Constraint(ConstraintKind.BARRIER, ids[b], first_a, t_a, last_a)),
+                    Branch(b, Constraint(ConstraintKind.BARRIER, ids[a], first_b, t_b, last_b)),
+                ]
+        if self.corridors:
             inst = self.instance
-            split = corridor_split(inst.grid, conflict, node.paths, inst.starts, inst.goals,
-                                   lambda agent, cell, avoid: self._arrival(node, agent, cell, avoid))  # fmt: skip
+            split = corridor_split(
+                inst.grid,
+                conflict,
+                node.paths,
+                inst.starts,
+                inst.goals,
+                lambda agent, cell, avoid: self._arrival(node, agent, cell, avoid),
+            )
             if split is not None:
                 self.stats["corridor_splits"] = self.stats.get("corridor_splits", 0) + 1
-                (a, exit_a, last_a), (b, exit_b, last_b) = split
-                return [(a, ("range", ids[b], exit_a, last_a, None), None),
-                        (b, ("range", ids[a], exit_b, last_b, None), None)]  # fmt: skip
+                (a, exit_a, until_a), (b, exit_b, until_b) = split
+                return [
+                    Branch(a, Constraint(ConstraintKind.RANGE, ids[b], exit_a, until_a)),
+                    Branch(b, Constraint(ConstraintKind.RANGE, ids[a], exit_b, until_b)),
+                ]
         positive = self._positive(node, conflict) if self.disjoint else None
-        return self._branches(conflict, ids, positive)
+        return branches(conflict, ids, positive)
 
     def _positive(self, node: Node, conflict: Conflict) -> int | None:
         """Which of the conflict's agents (0 or 1) disjoint splitting pins: the
         one for which the conflict is not cardinal, if just one is. Its other
         child then costs nothing, and the pinned child, where the cardinal
-        agent gives way, keeps it from taking its alternatives (on
-        random-32-32-20 with 50 agents, scenario 5, 20 % fewer nodes to the
-        same bound than pinning the cardinal one)."""
+        agent gives way, keeps it from taking its alternatives."""
         if conflict.kind == "target":
             return None
         a, b = conflict.agents
@@ -258,99 +353,36 @@ class CBS(JointCosts):
                 blocked = {r * grid.width + c for r, c in avoid}
                 allowed = {i for i in range(grid.width * grid.height) if grid.neighbors[i] and i not in blocked}
                 self.caches.outside[avoid] = allowed
-        path = space_time_astar(grid, self.instance.starts[agent], cell, self._table(node.constraints[agent]),
-                                park=False, deadline=self.deadline, allowed=allowed, counters=self.counters)  # fmt: skip
+        path = space_time_astar(
+            grid,
+            self.instance.starts[agent],
+            cell,
+            self._table(node.constraints[agent]),
+            park=False,
+            deadline=self.deadline,
+            allowed=allowed,
+            counters=self.counters,
+        )
         return None if path is None else len(path) - 1
 
-    @staticmethod
-    def _branches(conflict: Conflict, ids: tuple[int, ...],
-                  positive: int | None = None) -> list[tuple[int, Constraint, tuple[int, Constraint] | None]]:  # fmt: skip
-        """Per child: the agent to replan, its new constraint (naming the other
-        agent by its id in ``ids``), and optionally a constraint for the other
-        agent that its current path already meets.
+    def _table(self, constraints: Constraints) -> ReservationTable:
+        return reservation_table(self.instance.grid, constraints)
 
-        With ``positive`` (0 or 1) a vertex or edge conflict splits disjointly
-        (Li et al. 2019): that agent keeps off the conflict in one child and
-        is pinned to it in the other, where the other agent keeps off. No
-        solution is in both children. Other agents are kept off the pinned
-        move lazily: a later conflict with it has one child only, as the other
-        child's agent has no path."""
-        a, b = conflict.agents
-        ia, ib = ids[a], ids[b]
-        t = conflict.time
-        if conflict.kind == "vertex":
-            cell = conflict.cells[0]
-            pins = (("pv", ib, cell, t, None), ("pv", ia, cell, t, None))
-            children = [(a, ("v", ib, cell, t, None), None), (b, ("v", ia, cell, t, None), None)]
-        elif conflict.kind == "edge":
-            cell, following = conflict.cells  # b moves cell -> following, a the other way
-            pins = (("pe", ib, following, t, cell), ("pe", ia, cell, t, following))
-            children = [(a, ("e", ib, following, t, cell), None), (b, ("e", ia, cell, t, following), None)]
-        else:
-            return CBS._target_branches(conflict, ia, ib)
-        if positive is not None:
-            pinned, other = conflict.agents[positive], 1 - positive
-            children[other] = (children[other][0], children[other][1], (pinned, pins[positive]))
-        return children  # type: ignore[return-value]
-
-    @staticmethod
-    def _target_branches(conflict: Conflict, ia: int, ib: int) -> list[tuple[int, Constraint, tuple[int, Constraint] | None]]:
-        a, b = conflict.agents
-        t = conflict.time
-        goal = conflict.cells[0]  # a rests at goal; b is there at t
-        # Either a comes to rest later than t (it may still pass its goal before),
-        # or a rests by t and b keeps off a's goal from t on: every solution keeps
-        # exactly one of the two, so the children share no solution.
-        return [(a, ("rest", ib, goal, t, None), None), (b, ("from", ia, goal, t, None), (a, ("by", ib, goal, t, None)))]
-
-    def _table(self, constraints: tuple[Constraint, ...]) -> ReservationTable:
-        table = ReservationTable(self.instance.grid)
-        for kind, _, cell, t, to in constraints:
-            if kind == "v":
-                table.block_vertex(cell, t)
-            elif kind == "e":
-                table.block_edge(cell, to, t)  # type: ignore[arg-type]
-            elif kind == "rest":
-                table.forbid_rest_until(t)
-            elif kind == "by":
-                table.require_rest_by(t)
-            elif kind == "range":
-                table.block_window(cell, 0, t)
-            elif kind == "bar":
-                for here, when in barrier_cells((cell, to, t)):  # type: ignore[arg-type]
-                    table.block_vertex(here, when)
-            elif kind == "pv":
-                table.require_vertex(cell, t)
-            elif kind == "pe":
-                table.require_vertex(cell, t)
-                table.require_vertex(to, t + 1)  # type: ignore[arg-type]
-            else:
-                table.block_from(cell, t)
-        return table
-
-    def _plan(self, agent: int, constraints: tuple[Constraint, ...], avoid: SoftObstacles | None) -> list[Cell] | None:
+    def plan(self, agent: int, constraints: Constraints, avoid: SoftObstacles | None) -> list[Cell] | None:
         """The agent's cheapest path under its constraints; among those, the one
         meeting the others' current paths (``avoid``) least. A search that
         failed before under some of these constraints is not run again: failed
         searches cover the whole space-time graph up to the constraints' horizon.
-        Asked again under the same constraints, the search keeps to the MDD of
-        the cost it found (in a constraint tree the same split recurs across
-        branches: on random-32-32-20 with 50 agents, about 50 times per set)."""
+        Asked again under the same constraints (in a constraint tree the same
+        split recurs across branches), the search keeps to the MDD of the cost
+        it found, which holds every cheapest path."""
         dead_ends = self.caches.dead_ends.setdefault(self.ids[agent], [])
         if dead_ends:
             given = frozenset(constraints)
             if any(known <= given for known in dead_ends):
                 return None
         if constraints:
-            items = []
-            for kind, about, cell, t, to in constraints:
-                if kind == "bar":
-                    items.extend((about, r, c, when) for (r, c), when in barrier_cells((cell, to, t)))  # type: ignore[arg-type]
-                    continue
-                items.append((about, cell[0], cell[1], t))
-                if to is not None:
-                    items.append((about, to[0], to[1], t + 1))
-            self.ledger.disclose(self.ids[agent], "constraint", items)
+            self.ledger.disclose(self.ids[agent], "constraint", disclosed_cells(constraints))
         self.stats["ll_calls"] += 1
         inst, key = self.instance, (self.ids[agent], constraints)
         table = self._table(constraints)
@@ -360,23 +392,34 @@ class CBS(JointCosts):
             if key not in self.caches.layers:
                 self.caches.layers[key] = mdd_indices(inst.grid, inst.starts[agent], inst.goals[agent], cost, table)
             layers = self.caches.layers[key]
-        path = space_time_astar(inst.grid, inst.starts[agent], inst.goals[agent], table, deadline=self.deadline,
-                                counters=self.counters, avoid=avoid, layers=layers)  # fmt: skip
+        path = space_time_astar(
+            inst.grid,
+            inst.starts[agent],
+            inst.goals[agent],
+            table,
+            deadline=self.deadline,
+            counters=self.counters,
+            avoid=avoid,
+            layers=layers,
+        )
         if path is None:
             dead_ends.append(frozenset(constraints))
         else:
             self.caches.costs[key] = rest_time(path)
         return path
 
-    # --- MDDs: conflict classes and the CG heuristic -------------------------------------------
+    # --- MDDs: conflict classes and the heuristics ---------------------------------------------
 
     def _mdd(self, node: Node, agent: int) -> list[set[Cell]] | None:
+        """The agent's MDD at its current cost under its constraints in ``node``."""
         cost = node.rows[agent].rest
         key = (self.ids[agent], node.constraints[agent], cost)
         mdds = self.caches.mdds
         if key not in mdds:
             inst = self.instance
-            mdds[key] = mdd(inst.grid, inst.starts[agent], inst.goals[agent], cost, self._table(node.constraints[agent]))
+            mdds[key] = mdd(
+                inst.grid, inst.starts[agent], inst.goals[agent], cost, self._table(node.constraints[agent])
+            )
         return mdds[key]
 
     def _cardinal_for(self, node: Node, agent: int, conflict: Conflict) -> bool:
@@ -390,12 +433,14 @@ class CBS(JointCosts):
             here = at(node.paths[agent], t)
             there = at(node.paths[agent], t + 1)
             return t + 1 <= cost and layers[t] == {here} and layers[t + 1] == {there}
+        if conflict.kind not in ("vertex", "target"):
+            raise ValueError(f"unknown conflict kind {conflict.kind!r}")
         if t >= cost:
             return True  # resting at its goal: keeping it off there costs it at least one step
         return layers[t] == {conflict.cells[0]}
 
-    def _classify(self, node: Node, conflict: Conflict) -> str:
-        return CLASSES[sum(self._cardinal_for(node, agent, conflict) for agent in conflict.agents)]
+    def _classify(self, node: Node, conflict: Conflict) -> ConflictClass:
+        return BY_CARDINAL_AGENTS[sum(self._cardinal_for(node, agent, conflict) for agent in conflict.agents)]
 
     def _choose(self, node: Node) -> Conflict:
         """The first conflict (basic variant), or the prioritiser's choice
@@ -403,37 +448,53 @@ class CBS(JointCosts):
         if not self.improved:
             return node.conflicts[0]
         i = self.prioritiser.choose(node.conflicts, node.classes, node.weights)
-        self.stats["conflicts"][CLASSES[node.classes[i]]] += 1
+        self.stats["conflicts"][node.classes[i].label] += 1
         return node.conflicts[i]
 
-    def _heuristic(self, node: Node, parent: tuple[Node, tuple[int, ...]] | None = None) -> int:
+    def _heuristic(self, node: Node, parent: Parent | None = None) -> int:
         """A vertex cover of the conflict graph: CG covers the pairs joined by
         cardinal conflicts with unit weights; WDG covers every conflicting pair
         weighted by its exact extra cost (at least 1 where the conflict is
         cardinal); ``groups`` takes, for each component of the conflict graph
         small enough, the larger of that cover and the component's own extra
         cost when planned jointly (components share no agent, so the sum is
-        still a lower bound)."""
-        known: dict[int, int] = {}
-        weighed: dict[tuple[int, int], int] = {}
-        if parent is not None and parent[0].classes:
-            before, changed = parent
-            known = {id(c): rank for c, rank in zip(before.conflicts, before.classes)
-                     if c.agents[0] not in changed and c.agents[1] not in changed}  # fmt: skip
-            weighed = {pair: w for pair, w in before.weights.items() if pair[0] not in changed and pair[1] not in changed}
-        node.classes = [known[id(c)] if id(c) in known else CLASSES.index(self._classify(node, c))
-                        for c in node.conflicts]  # fmt: skip
-        edges = sorted({tuple(sorted(c.agents)) for c, rank in zip(node.conflicts, node.classes) if rank == 2})
-        if self.heuristic == "cg":
-            return vertex_cover(edges, self.caches.covers)  # type: ignore[arg-type]
-        if self.heuristic == "none":
-            return 0
-        pairs = sorted({tuple(sorted(c.agents)) for c in node.conflicts})
-        weights = {(a, b): weighed[a, b] if (a, b) in weighed else self._pair_delta(node, a, b, 1 if (a, b) in edges else 0)[0]
-                   for a, b in pairs}  # fmt: skip
+        still a lower bound). Sets the node's classes (and weights)."""
+        known, weighed = self._inherited(parent)
+        node.classes = [known[id(c)] if id(c) in known else self._classify(node, c) for c in node.conflicts]
+        cardinal = ConflictClass.CARDINAL
+        edges = sorted({agent_pair(c) for c, rank in zip(node.conflicts, node.classes) if rank == cardinal})
+        match self.heuristic:
+            case Heuristic.CG:
+                return vertex_cover(edges, self.caches.covers)
+            case Heuristic.NONE:
+                return 0
+            case Heuristic.WDG | Heuristic.GROUPS:
+                pass
+            case _:
+                assert_never(self.heuristic)
+        pairs = sorted({agent_pair(c) for c in node.conflicts})
+        weights = {
+            (a, b): weighed[a, b] if (a, b) in weighed else pair_delta(self, node, a, b, int((a, b) in edges))[0]
+            for a, b in pairs
+        }
         node.weights = weights
         if max(weights.values(), default=0) >= UNSOLVABLE:
             return UNSOLVABLE  # a pair with no joint plan: nothing below this node solves
-        if self.heuristic == "wdg":
+        if self.heuristic is Heuristic.WDG:
             return weighted_cover({pair: w for pair, w in weights.items() if w > 0}, self.caches.covers)
-        return self._groups(node, pairs, weights)
+        return groups_bound(self, node, pairs, weights)
+
+    @staticmethod
+    def _inherited(parent: Parent | None) -> tuple[dict[int, ConflictClass], dict[Pair, int]]:
+        """The classes (by conflict) and WDG weights (by pair) a child takes over
+        from its parent: those of the pairs whose agents it did not replan."""
+        if parent is None or not parent[0].classes:
+            return {}, {}
+        before, changed = parent
+        known = {
+            id(c): rank
+            for c, rank in zip(before.conflicts, before.classes)
+            if c.agents[0] not in changed and c.agents[1] not in changed
+        }
+        weighed = {pair: w for pair, w in before.weights.items() if pair[0] not in changed and pair[1] not in changed}
+        return known, weighed

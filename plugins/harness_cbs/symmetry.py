@@ -15,7 +15,7 @@ Both children exclude the current paths, and every solution keeps to one.
 
 from __future__ import annotations
 
-from typing import Callable
+from collections.abc import Callable
 
 from harness.model import Cell, GridMap
 from harness.search.conflicts import Conflict, at
@@ -26,8 +26,14 @@ from harness.search.corridor import Corridor, corridor
 Arrival = Callable[[int, Cell, frozenset[Cell] | None], int | None]
 
 
-def corridor_split(grid: GridMap, conflict: Conflict, paths: list[list[Cell]], starts: tuple[Cell, ...],
-                   goals: tuple[Cell, ...], arrival: Arrival) -> list[tuple[int, Cell, int]] | None:  # fmt: skip
+def corridor_split(
+    grid: GridMap,
+    conflict: Conflict,
+    paths: list[list[Cell]],
+    starts: tuple[Cell, ...],
+    goals: tuple[Cell, ...],
+    arrival: Arrival,
+) -> list[tuple[int, Cell, int]] | None:
     """``[(agent, exit, last), (other, exit, last)]``: each child keeps its agent
     off its exit during ``0..last``. ``None`` when the conflict is not a
     head-on meeting in a corridor the reasoning applies to."""
@@ -44,21 +50,25 @@ def corridor_split(grid: GridMap, conflict: Conflict, paths: list[list[Cell]], s
     if any(starts[a] in zone or goals[a] in zone for a in conflict.agents):
         return None  # an agent that starts or stops in the corridor need not cross it
     after = conflict.time + (1 if conflict.kind == "edge" else 0)
-    exits = [_exit(paths[a], after, found) for a in conflict.agents]
-    if None in exits or exits[0] == exits[1]:
+    a, b = conflict.agents
+    exit_a, exit_b = _exit(paths[a], after, found), _exit(paths[b], after, found)
+    if exit_a is None or exit_b is None or exit_a == exit_b:
         return None  # not heading out at opposite ends
-    earliest = [arrival(a, x, None) for a, x in zip(conflict.agents, exits)]  # type: ignore[arg-type]
-    if None in earliest:
+    exits = (exit_a, exit_b)
+    earliest_a, earliest_b = arrival(a, exit_a, None), arrival(b, exit_b, None)
+    if earliest_a is None or earliest_b is None:
         return None
-    around = [arrival(a, x, found.interior) for a, x in zip(conflict.agents, exits)]  # type: ignore[arg-type]
+    earliest = (earliest_a, earliest_b)
+    around = [arrival(agent, x, found.interior) for agent, x in zip(conflict.agents, exits)]
     split = []
     for i, agent in enumerate(conflict.agents):
-        other_first = earliest[1 - i] + found.length  # type: ignore[operator]
-        last = other_first if around[i] is None else min(around[i] - 1, other_first)  # type: ignore[operator]
-        if _first_visit(paths[agent], exits[i]) > last:  # type: ignore[arg-type]
+        other_first = earliest[1 - i] + found.length
+        detour = around[i]
+        last = other_first if detour is None else min(detour - 1, other_first)
+        if _first_visit(paths[agent], exits[i]) > last:
             return None  # this child would keep the current path: no progress
         split.append((agent, exits[i], last))
-    return split  # type: ignore[return-value]
+    return split
 
 
 def _exit(path: list[Cell], after: int, found: Corridor) -> Cell | None:
@@ -102,10 +112,10 @@ def rectangle_split(conflict: Conflict, paths: list[list[Cell]]) -> list[tuple[i
         return None
     t = conflict.time
     a, b = conflict.agents
-    signs = [_on_time(paths[a], t), _on_time(paths[b], t)]
-    if None in signs:
+    sign_a, sign_b = _on_time(paths[a], t), _on_time(paths[b], t)
+    if sign_a is None or sign_b is None:
         return None
-    (ra, ca), (rb, cb) = signs  # type: ignore[misc]
+    (ra, ca), (rb, cb) = sign_a, sign_b
     dr = ra or rb
     dc = ca or cb
     if not dr or not dc or (ra and rb and ra != rb) or (ca and cb and ca != cb):

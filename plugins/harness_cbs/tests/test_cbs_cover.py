@@ -12,8 +12,8 @@ from harness_cbs import cover
 
 def exhaustive(weights: dict[tuple[int, int], int], n: int) -> int:
     top = max(weights.values())
-    return min(sum(x) for x in itertools.product(range(top + 1), repeat=n)
-               if all(x[u] + x[v] >= w for (u, v), w in weights.items()))  # fmt: skip
+    covers = (x for x in itertools.product(range(top + 1), repeat=n))
+    return min(sum(x) for x in covers if all(x[u] + x[v] >= w for (u, v), w in weights.items()))
 
 
 def random_graph(seed: int, n: int, top: int) -> dict[tuple[int, int], int]:
@@ -37,7 +37,7 @@ def test_unit_weights_give_the_minimum_vertex_cover(seed: int) -> None:
         assert cover.vertex_cover(sorted(weights)) == exhaustive(weights, n)
 
 
-def test_a_component_too_big_to_search_still_gets_a_lower_bound(monkeypatch) -> None:  # type: ignore[no-untyped-def]
+def test_a_component_too_big_to_search_still_gets_a_lower_bound(monkeypatch: pytest.MonkeyPatch) -> None:
     weights = random_graph(7, 7, 3)
     exact = cover.weighted_cover(weights)
     monkeypatch.setattr(cover, "BUDGET", 1)
@@ -45,8 +45,8 @@ def test_a_component_too_big_to_search_still_gets_a_lower_bound(monkeypatch) -> 
     assert 0 < bound < exact  # admissible, and indeed the fallback (weaker) was taken
 
 
-def test_memo_gives_the_same_covers_and_is_read(monkeypatch) -> None:  # type: ignore[no-untyped-def]
-    memo: dict = {}  # type: ignore[type-arg]
+def test_memo_gives_the_same_covers_and_is_read(monkeypatch: pytest.MonkeyPatch) -> None:
+    memo: dict[frozenset[tuple[int, int, int]], int] = {}
     graphs = [random_graph(seed, 2 + seed % 6, 3) for seed in range(40)]
     for weights in graphs + graphs:  # the second pass reads every component from the memo
         if weights:
