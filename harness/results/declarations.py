@@ -70,18 +70,6 @@ def solver_statistics(solvers: list[str] | None = None) -> list[Statistic]:
     return list(found.values())
 
 
-def prefix_of(figure: str) -> str:
-    """The frame prefix of a breakdown figure (its declared prefix, else its name)."""
-    for declared in meter_figures():
-        if declared.name == figure:
-            return declared.column_prefix
-    return figure
-
-
-def breakdown_prefixes() -> list[str]:
-    return [figure.column_prefix for figure in meter_figures() if figure.breakdown]
-
-
 def metrics() -> dict[str, Metric]:
     """Every metric by label: the core four, then meters' figures, then solvers' statistics."""
     table = {metric.label: metric for metric in CORE}

@@ -30,6 +30,7 @@ from typing import Any
 
 import pandas as pd
 
+from .declarations import meter_figures
 from .store import unpack_paths
 
 KEY_COLUMNS = (
@@ -50,9 +51,10 @@ def read_results(path: str | Path, paths: bool = False) -> pd.DataFrame:
 
 def frame(rows: Iterable[sqlite3.Row], paths: bool = False) -> pd.DataFrame:
     """Stored rows as the results frame."""
-    records = [_flatten(row, paths) for row in rows]
+    prefixes = {figure.name: figure.column_prefix for figure in meter_figures() if figure.breakdown}
+    records = [_flatten(row, prefixes, paths) for row in rows]
     table = pd.DataFrame.from_records(records) if records else pd.DataFrame(columns=[*KEY_COLUMNS, "solved"])
-    _zero_absent_breakdowns(table, records)
+    _zero_absent_breakdowns(table, records, list(prefixes.values()))
     for column in NULLABLE_INTEGERS:
         if column in table:
             table[column] = table[column].astype("Int64")
@@ -63,13 +65,13 @@ def frame(rows: Iterable[sqlite3.Row], paths: bool = False) -> pd.DataFrame:
     return table
 
 
-def _flatten(row: sqlite3.Row, with_paths: bool) -> dict[str, Any]:
+def _flatten(row: sqlite3.Row, prefixes: dict[str, str], with_paths: bool) -> dict[str, Any]:
     record: dict[str, Any] = {name: row[name] for name in KEY_COLUMNS}
     record["central"] = bool(record["central"])
     record["solved"] = record["status"] == "solved"
     record["violations"] = json.loads(row["violations"]) if row["violations"] else []
-    for name, value in _figures(row).items():
-        record.update(_spread_out(name, value))
+    for name, value in json.loads(row["metrics"] or "{}").items():
+        record.update(_spread_out(prefixes.get(name, name), value))
     params = json.loads(row["params"])
     record["_params"] = json.dumps(params, sort_keys=True)
     for name, value in params.items():
@@ -81,26 +83,15 @@ def _flatten(row: sqlite3.Row, with_paths: bool) -> dict[str, Any]:
     return record
 
 
-def _figures(row: sqlite3.Row) -> dict[str, Any]:
-    """The meters' figures of one run, under their frame names (a breakdown
-    under its declared prefix)."""
-    from .declarations import prefix_of
-
-    figures = json.loads(row["metrics"] or "{}")
-    return {(prefix_of(name) if isinstance(value, dict) else name): value for name, value in figures.items()}
-
-
 def _spread_out(name: str, value: Any) -> dict[str, Any]:
     if isinstance(value, dict):
         return {f"{name}.{key}": inner for key, inner in value.items()}
     return {name: value}
 
 
-def _zero_absent_breakdowns(table: pd.DataFrame, records: list[dict[str, Any]]) -> None:
+def _zero_absent_breakdowns(table: pd.DataFrame, records: list[dict[str, Any]], prefixes: list[str]) -> None:
     """A measured run without a key of a breakdown had none of it: 0, not NaN."""
-    from .declarations import breakdown_prefixes
-
-    for prefix in breakdown_prefixes():
+    for prefix in prefixes:
         columns = [c for c in table.columns if c.startswith(prefix + ".")]
         if not columns:
             continue
