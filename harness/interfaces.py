@@ -269,13 +269,12 @@ class Dataset(Plugin):
 
     description: ClassVar[str] = ""
     default_map: ClassVar[str]
+    #: Agent counts ``harness run`` uses when ``--agents`` is not given.
+    default_agents: ClassVar[str] = "10:30:10"
 
     def __init__(self, notify: Callable[[str], None] = lambda line: print(line, file=sys.stderr)) -> None:
         #: Where the dataset reports progress (downloads, generated instances): one line per call.
         self.notify = notify
-
-    #: Agent counts ``harness run`` uses when ``--agents`` is not given.
-    default_agents: ClassVar[str] = "10:30:10"
 
     @abstractmethod
     def maps(self) -> list[str]:
