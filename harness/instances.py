@@ -4,14 +4,17 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-import networkx as nx
 import numpy as np
 
 from .errors import HarnessError
 from .model import Cell, GridMap, Instance, Provenance
 from .movingai import ScenRow, check_row
 from .search import distance_map
+
+if TYPE_CHECKING:
+    import networkx as nx
 
 
 def from_scen(
@@ -37,7 +40,11 @@ def from_scen(
 def free_cell_graph(grid: GridMap) -> nx.Graph:
     """The free cells as a graph, one edge per 4-connected move; nodes are
     added in row-major order, so components come out in the order of their
-    first cell."""
+    first cell. (networkx is imported here, not with the module: solvers'
+    child processes import this module, and every object networkx brings in
+    would be traversed by each of their full garbage collections.)"""
+    import networkx as nx
+
     free = grid.free
     graph = nx.Graph()
     graph.add_nodes_from((int(r), int(c)) for r, c in np.argwhere(free))
@@ -51,6 +58,8 @@ def free_cell_graph(grid: GridMap) -> nx.Graph:
 def largest_component(grid: GridMap) -> list[Cell]:
     """Cells of the largest 4-connected free region, in row-major order; of
     equally large regions, the one whose first cell comes first."""
+    import networkx as nx
+
     graph = free_cell_graph(grid)
     if not graph:
         return []

@@ -97,7 +97,8 @@ class Statistic:
     scale, and ``axis`` (default: ``help``) is its axis title. A solver
     statistic that is a breakdown with a ``figure`` name gets a stacked-bar
     figure of that name from ``harness plot`` (IC-MAPF's repair tiers:
-    ``strategy-usage``).
+    ``strategy-usage``); a plain statistic naming the same figure is drawn
+    over its bars as markers (IC-MAPF's deferred agents).
     """
 
     name: str

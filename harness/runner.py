@@ -30,17 +30,23 @@ _context = multiprocessing.get_context("forkserver")
 _context.set_forkserver_preload(["harness.runner"])
 
 
+#: Packages the parent uses to build instances and read results, never needed
+#: by a run: kept out of the fork server, since every object they bring in is
+#: traversed by each full garbage collection of every solver's child.
+PARENT_ONLY = frozenset({"networkx", "pandas", "matplotlib", "PIL"})
+
+
 def preload(modules: list[str]) -> None:
     """Have the fork server import, once, ``modules`` (the solvers about to run)
-    and every package this process has imported so far. Each run's child re-runs
-    the main module's imports (multiprocessing does, outside ``__main__``
-    guards); with them already in the server they cost nothing. Effective only
-    before this process's first run starts the server."""
+    and every package this process has imported so far but ``PARENT_ONLY``.
+    Each run's child re-runs the main module's imports (multiprocessing does,
+    outside ``__main__`` guards); with them already in the server they cost
+    nothing. Effective only before this process's first run starts the server."""
     loaded = {
         name.split(".")[0]
         for name, module in list(sys.modules.items())
         if getattr(module, "__file__", None) and not name.startswith("_")
-    }
+    } - PARENT_ONLY
     _context.set_forkserver_preload(["harness.runner", *modules, *sorted(loaded - set(modules))])
 
 

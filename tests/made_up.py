@@ -19,7 +19,7 @@ class InOrder(Solver):
     name = "made-up"
     version = "1"
     statistics = (
-        Statistic("probes", "agents planned", label="probes"),
+        Statistic("probes", "agents planned", label="probes", figure="made-up-moves", axis="agents planned"),
         Statistic("moves_by_direction", "moves per direction", breakdown=True,
                   order=("up", "down", "left", "right"), figure="made-up-moves"),
     )  # fmt: skip

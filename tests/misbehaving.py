@@ -44,6 +44,18 @@ class Chaos(Solver):
         return PrioritizedPlanning().solve(instance, context)
 
 
+class Snoop(Solver):
+    """Reports, as its message, which parent-only packages its child process has loaded."""
+
+    name = "snoop"
+
+    def solve(self, instance: Instance, context: SolveContext) -> SolverOutput:
+        import sys
+
+        loaded = sorted(name for name in ("networkx", "pandas", "matplotlib") if name in sys.modules)
+        return SolverOutput("unsolved", message="loaded: " + ",".join(loaded))
+
+
 class Nameless(Solver):
     def solve(self, instance: Instance, context: SolveContext) -> SolverOutput:
         return SolverOutput("unsolved")

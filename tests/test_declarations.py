@@ -87,4 +87,5 @@ def test_plots_draw_declared_figures_and_breakdowns(results: Path, tmp_path: Pat
     breakdown = (out / "made-up-moves.svg").read_text()
     for direction in ("up", "down", "left", "right"):
         assert f">{direction}<" in breakdown
+    assert ">agents planned<" in breakdown  # a plain statistic declared for the figure: its markers' legend
     assert not (out / "strategy-usage.svg").exists()  # no IC-MAPF run, no tier figure

@@ -118,3 +118,16 @@ def test_a_script_file_runs_its_solver(tmp_path: Path) -> None:
     script.write_text(guarded.replace("\nrun_isolated(", "\n    print(run_isolated(").rstrip() + ".status)\n")
     done = _python(str(script))
     assert (done.returncode, done.stdout) == (0, "unsolved\n"), done.stderr
+
+
+def test_parent_only_packages_stay_out_of_solver_processes(lab: Dataset) -> None:
+    import networkx  # noqa: F401  # the parent has them, as after building generated instances
+    import pandas  # noqa: F401
+
+    from misbehaving import Snoop
+
+    from harness.runner import preload
+
+    preload([Snoop.__module__])
+    result = run_isolated(Snoop, {}, lab.generated("lab-6x6", 2, 0), 10.0, None)
+    assert (result.status, result.error) == ("unsolved", "loaded: ")

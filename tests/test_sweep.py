@@ -190,3 +190,17 @@ def test_a_dask_worker_killed_mid_run_loses_and_doubles_nothing(movingai, tmp_pa
     keys = _keys(out)
     assert len(keys) == 10 and len(set(keys)) == 10
     assert sum(line.startswith("Finished") for line in log) == 10
+
+
+def test_a_sweep_on_the_builtin_dataset_runs(tmp_path: Path) -> None:
+    spec = write(
+        tmp_path,
+        'name = "lab"\ndataset = "builtin"\n[[instances]]\nmap = "lab-6x6"\nagents = [2, 3]\ngenerate = 2\nseed = 0\n'
+        '[[solvers]]\nsolver = "pp"\ntime_limit = 5\n',
+    )
+    out = tmp_path / "lab.db"
+    done = harness("sweep", str(spec), "--workers", "1", "--out", str(out))
+    assert done.exit_code == 0, done.output
+    assert sorted((r[2], r[4], r[5], r[7]) for r in rows(out)) == [
+        ("lab-6x6", seed, agents, "solved") for seed in (0, 1) for agents in (2, 3)
+    ]

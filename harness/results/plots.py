@@ -19,7 +19,7 @@ import pandas as pd
 
 from ..errors import HarnessError
 from ..interfaces import Statistic
-from .declarations import DEFAULT_PANELS, SR, Metric, breakdowns, metric
+from .declarations import DEFAULT_PANELS, SR, Metric, breakdowns, metric, solver_statistics
 from .tables import aggregate
 
 
@@ -47,11 +47,13 @@ def plot_all(frame: pd.DataFrame, out: Path, panels: tuple[str, ...] = DEFAULT_P
     colour = {m: palette(i % 10) for i, m in enumerate(methods)}
     style = {m: ("-", "--", ":", "-.")[i % 4] for i, m in enumerate(methods)}  # overlapping lines stay visible
     written = _results_figure(frame, chosen, methods, colour, style, out, plt)
-    for statistic in breakdowns(sorted(set(frame["solver"]))):
+    solvers = sorted(set(frame["solver"]))
+    for statistic in breakdowns(solvers):
         columns = [c for c in frame.columns if c.startswith(f"stat.{statistic.name}.")]
         users = frame[frame[columns].notna().any(axis=1)] if columns else frame.iloc[0:0]
         if not users.empty:
-            written += _breakdown_figure(users, statistic, colour, out, plt)
+            marks = [s for s in solver_statistics(solvers) if s.figure == statistic.figure and not s.breakdown]
+            written += _breakdown_figure(users, statistic, marks, colour, out, plt)
     return written
 
 
@@ -118,14 +120,17 @@ def _label_panel(ax: Any, map_name: str, m: Metric) -> None:
 
 
 def _breakdown_figure(
-    frame: pd.DataFrame, statistic: Statistic, colour: dict[str, Any], out: Path, plt: Any
+    frame: pd.DataFrame, statistic: Statistic, marks: list[Statistic], colour: dict[str, Any], out: Path, plt: Any
 ) -> list[Path]:
-    """Mean count per instance of each key of ``statistic``, stacked, per agent count and map."""
+    """Mean count per instance of each key of ``statistic``, stacked, per agent
+    count and map; each statistic of ``marks`` (declared for the same figure)
+    drawn over the bars as markers of its mean, where it is not 0 (labelled by its ``axis``)."""
     prefix = f"stat.{statistic.name}."
     present = sorted(c[len(prefix) :] for c in frame.columns if c.startswith(prefix))
     keys = [*statistic.order, *(k for k in present if k not in statistic.order)]
     columns = {f"{prefix}{k}": frame[f"{prefix}{k}"] if f"{prefix}{k}" in frame else 0 for k in keys}
-    filled = pd.DataFrame(columns, index=frame.index).fillna(0)
+    columns.update({f"stat.{s.name}": frame.get(f"stat.{s.name}", 0) for s in marks})
+    filled = pd.DataFrame(columns, index=frame.index).apply(pd.to_numeric, errors="coerce").fillna(0)
     means = _per_map_and_method(filled.groupby([frame["method"], frame["map"], frame["agents"]]).mean())
     maps = sorted(set(frame["map"]))
     solvers = sorted(set(frame["method"]))
@@ -143,6 +148,11 @@ def _breakdown_figure(
                     heights = list(part[f"{prefix}{key}"])
                     ax.bar(labels, heights, bottom=bottom, label=key, color=shades(k / max(1, len(keys) - 1)))
                     bottom = [b + h for b, h in zip(bottom, heights)]
+                for mark, statistic_mark in zip("x+^v", marks):
+                    values = list(part[f"stat.{statistic_mark.name}"])
+                    if any(values):
+                        label = statistic_mark.axis or statistic_mark.help
+                        ax.plot(labels, values, color="black", marker=mark, linestyle="none", label=label)
             ax.set_xlabel("agents")
             ax.set_ylabel(statistic.help)
             ax.set_title(f"{solver} on {map_name}", fontsize=9, color=colour[solver])

@@ -68,6 +68,7 @@ def detect(paths: Sequence[Sequence[Cell]]) -> list[Conflict]:
     One pass over each path's moving part plus a table of resting agents:
     O(sum of path lengths).
     """
+    vertex, edge, target = ConflictKind.VERTEX, ConflictKind.EDGE, ConflictKind.TARGET  # locals: the loop is hot
     rests = [rest_time(p) for p in paths]
     resting: dict[Cell, tuple[int, int]] = {p[-1]: (a, rests[a]) for a, p in enumerate(paths)}
     occupied: dict[tuple[Cell, int], list[int]] = {}
@@ -78,15 +79,15 @@ def detect(paths: Sequence[Sequence[Cell]]) -> list[Conflict]:
             cell = path[t]
             there = occupied.setdefault((cell, t), [])
             for other in there:  # every pair, so that replacing one plan loses none
-                found.append(Conflict(t, ConflictKind.VERTEX, (cell,), (other, agent)))
+                found.append(Conflict(t, vertex, (cell,), (other, agent)))
             there.append(agent)
             parked = resting.get(cell)
             if parked is not None and parked[0] != agent and t >= parked[1]:
-                found.append(Conflict(t, ConflictKind.TARGET, (cell,), (parked[0], agent), parked[0]))
+                found.append(Conflict(t, target, (cell,), (parked[0], agent), parked[0]))
             following = path[t + 1]
             if following != cell:
                 for other in moves.get((t, following, cell), ()):
-                    found.append(Conflict(t, ConflictKind.EDGE, (cell, following), (other, agent)))
+                    found.append(Conflict(t, edge, (cell, following), (other, agent)))
                 moves.setdefault((t, cell, following), []).append(agent)
     found.sort(key=lambda c: (c.time, c.agents))
     return found

@@ -83,7 +83,12 @@ class ICMAPF(Solver):
             breakdown=True,
             order=TIER_ORDER,
         ),
-        Statistic("deferred", "agents deferred (parked at their start until the next phase)"),
+        Statistic(
+            "deferred",
+            "agents deferred (parked at their start until the next phase)",
+            figure="strategy-usage",
+            axis="deferred agents",
+        ),
         Statistic("phases", "phases run (each reintroduces the agents deferred in the one before)"),
         Statistic("repairs", "repairs committed"),
         Statistic("iterations", "conflicts taken up (one repair or one deferral each)"),
