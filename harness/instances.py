@@ -38,20 +38,22 @@ def from_scen(
 
 
 def free_cell_graph(grid: GridMap) -> nx.Graph:
-    """The free cells as a graph, one edge per 4-connected move; nodes are
-    added in row-major order, so components come out in the order of their
-    first cell. (networkx is imported here, not with the module: solvers'
-    child processes import this module, and every object networkx brings in
-    would be traversed by each of their full garbage collections.)"""
+    """The free cells as a graph, one edge per 4-connected move. Nodes are
+    flat indices (``grid.index(cell)``), added in row-major order, so that
+    components come out in the order of their first cell. (networkx is
+    imported here, not with the module: solvers' child processes import this
+    module, and every object networkx brings in would be traversed by each of
+    their full garbage collections.)"""
     import networkx as nx
 
     free = grid.free
-    graph = nx.Graph()
-    graph.add_nodes_from((int(r), int(c)) for r, c in np.argwhere(free))
+    flat = np.arange(free.size).reshape(free.shape)
     across = free[:, :-1] & free[:, 1:]
     down = free[:-1, :] & free[1:, :]
-    graph.add_edges_from(((int(r), int(c)), (int(r), int(c) + 1)) for r, c in np.argwhere(across))
-    graph.add_edges_from(((int(r), int(c)), (int(r) + 1, int(c))) for r, c in np.argwhere(down))
+    graph = nx.Graph()
+    graph.add_nodes_from(flat[free].tolist())
+    graph.add_edges_from(zip(flat[:, :-1][across].tolist(), flat[:, 1:][across].tolist()))
+    graph.add_edges_from(zip(flat[:-1, :][down].tolist(), flat[1:, :][down].tolist()))
     return graph
 
 
@@ -63,8 +65,9 @@ def largest_component(grid: GridMap) -> list[Cell]:
     graph = free_cell_graph(grid)
     if not graph:
         return []
-    largest: set[Cell] = max(nx.connected_components(graph), key=len)
-    return sorted(largest)
+    largest: set[int] = max(nx.connected_components(graph), key=len)
+    width = grid.width
+    return [(index // width, index % width) for index in sorted(largest)]
 
 
 def generate(grid: GridMap, agents: int, seed: int, provenance: Provenance) -> Instance:
