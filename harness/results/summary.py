@@ -35,7 +35,7 @@ def summary_table(frame: pd.DataFrame, title: str) -> Table:
     runs = frame.groupby(["map", "agents"]).size()
     for key, row in stats.iterrows():
         map_name, agents = cast(tuple[str, int], key)
-        cells = [_number(row[(m.label, "mean")], m.digits if m.label == "runtime" else 1) for m in chosen]
+        cells = [_number(row[(m.label, "mean")], 3 if m.label == "runtime" else 1) for m in chosen]
         out.add_row(str(map_name), str(agents), str(runs[(map_name, agents)]), *cells)
     return out
 
