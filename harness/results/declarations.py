@@ -92,7 +92,7 @@ def metric(label: str) -> Metric:
     if label in known:
         return known[label]
     for candidate in known.values():
-        if label == candidate.column or label == f"stat.{candidate.column}":
+        if label == candidate.column:  # a frame column name: ``hops``, ``stat.probes``
             return candidate
     listed = [m.label for m in known.values() if not m.column.startswith("stat.")]
     raise HarnessError(

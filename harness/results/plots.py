@@ -100,10 +100,8 @@ def _draw_series(ax: Any, part: pd.DataFrame, m: Metric, name: str, colour: Any,
     xs, ys, spread = list(part.index[keep]), mean[keep], spread[keep]
     if not xs:
         return
-    low = (ys - spread).clip(lower=0) if m is SR else (ys - spread).clip(lower=ys * 0.1) if m.log else ys - spread
+    low = (ys - spread).clip(lower=ys * 0.1 if m.log else 0)  # a log axis has no 0: a tenth of the mean
     high = (ys + spread).clip(upper=100) if m is SR else ys + spread
-    if not m.log and m is not SR:
-        low = low.clip(lower=0)
     ax.plot(xs, list(ys), marker="o", markersize=3, color=colour, linestyle=style, label=name)
     ax.fill_between(xs, list(low), list(high), color=colour, alpha=0.15, linewidth=0)
 

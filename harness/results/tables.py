@@ -148,12 +148,13 @@ def build(
     methods = _methods(frame, solvers)
     if relative_to is not None and relative_to not in methods:
         raise HarnessError(f"--relative-to {relative_to}: not a method in the table ({', '.join(methods)})")
-    labelled = _with_row_labels(frame[frame["method"].isin(methods)], by, parse_groups(groups))
+    ranges = parse_groups(groups)
+    labelled = _with_row_labels(frame[frame["method"].isin(methods)], by, ranges)
     stats = aggregate(labelled, [*by, "method"], chosen, spread)
     rows = sorted({key[:-1] for key in stats.index}, key=lambda row: tuple(_sort_key(v) for v in row))
     table = Table(by, chosen, methods, rows, stats, relative_to=relative_to, spread=spread)
     if compare_paper:
-        _attach_paper(table, frame, parse_groups(groups))
+        _attach_paper(table, frame, ranges)
     return table
 
 

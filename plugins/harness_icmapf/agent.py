@@ -15,6 +15,8 @@ from harness import Disclosure, Planner, PlanRequest
 from harness.model import Cell, GridMap
 from harness.search.conflicts import at, rest_time
 
+from .joint import trace_back
+
 
 @dataclass
 class AgentView:
@@ -101,7 +103,7 @@ class Agent:
             if here == origin:
                 routes.append([origin])  # hold position: let the others pass first
             else:
-                routes.append(_route_to(parent, here))
+                routes.append(trace_back(parent, here))
             if hops == radius:
                 continue
             for there in v.grid.neighbors[v.grid.index(here)]:
@@ -117,13 +119,3 @@ class Agent:
         prefix = [at(v.plan, t) for t in range(t0)]
         detour = route + [route[-1]] * wait + route[-2::-1]
         return prefix + detour + v.plan[t0 + 1 :]
-
-
-def _route_to(parent: dict[Cell, Cell | None], cell: Cell) -> list[Cell]:
-    """The breadth-first route from the origin (whose parent is None) to ``cell``."""
-    route = [cell]
-    step = parent[cell]
-    while step is not None:
-        route.append(step)
-        step = parent[step]
-    return route[::-1]

@@ -7,11 +7,13 @@ import heapq
 import itertools
 import time
 from collections.abc import Sequence
+from typing import TypeVar
 
 from harness.model import Cell, GridMap
 from harness.search import DeadlineExceeded, ReservationTable, distance_table
 
 Node = tuple[int, tuple[int, ...]]  # (timestep, every member's cell index)
+T = TypeVar("T")
 
 
 def joint_astar(
@@ -51,7 +53,7 @@ def joint_astar(
     while heap:
         _, _, t, state = heapq.heappop(heap)
         if state == goal:
-            chain = _chain(parent, (t, state))
+            chain = trace_back(parent, (t, state))
             return [[divmod(s[k], width) for _, s in chain] for k in range(len(starts))]
         expansions += 1
         if expansions > max_expansions:
@@ -90,8 +92,9 @@ def joint_astar(
     return None
 
 
-def _chain(parent: dict[Node, Node | None], node: Node) -> list[Node]:
-    """The nodes from the start to ``node``, following ``parent``."""
+def trace_back(parent: dict[T, T | None], node: T) -> list[T]:
+    """The nodes from the start (whose parent is None) to ``node``, following
+    ``parent``: the joint search's states, and the agent's breadth-first routes."""
     chain = [node]
     step = parent[node]
     while step is not None:
