@@ -26,16 +26,50 @@ def figures() -> tuple[Statistic, ...]:
     return tuple(figure for meter in meters() for figure in meter.figures)
 
 
+#: The key of the metrics a run keeps for meters that raised: meter name -> message.
+METER_ERRORS = "meter_errors"
+
+
 def measure(instance: Instance, result: RunResult) -> dict[str, Any]:
     """Every meter's figures for one run, merged. A run that died before it
     reported its ledger has no figures: nothing was measured, so nothing is
-    stored as zero."""
+    stored as zero. A meter that raises has its figures left out (stored as
+    missing, not as zero) and its message kept under ``meter_errors``: the
+    run itself is the solver's and is kept."""
     if result.ledger is None:
         return {}
     measured: dict[str, Any] = {}
+    errors: dict[str, str] = {}
     for meter_cls in meters():
-        measured.update(meter_cls().measure(instance, result.paths, result.ledger))
+        try:
+            figures = meter_cls().measure(instance, result.paths, result.ledger)
+            _check_figures(meter_cls, figures)
+        except Exception as error:  # the meter's bug: the run is kept, the metric marked failed
+            errors[meter_cls.name] = f"{type(error).__name__}: {error}"
+            continue
+        measured.update(figures)
+    if errors:
+        measured[METER_ERRORS] = errors
     return measured
+
+
+def _check_figures(meter_cls: type[Meter], figures: object) -> None:
+    """Refuse (``TypeError``) what the store could not keep as the meter
+    declared it: a figure that is not a number, a breakdown that is not a
+    mapping from keys to numbers."""
+    if not isinstance(figures, dict):
+        raise TypeError(f"measure() returned {type(figures).__name__}, not a dict")
+    for figure in meter_cls.figures:
+        value = figures.get(figure.name)
+        values = value.values() if figure.breakdown and isinstance(value, dict) else [value]
+        if (figure.breakdown and not isinstance(value, dict | None)) or not all(_is_number(v) for v in values):
+            raise TypeError(
+                f"figure {figure.name} is {value!r}, not {'a breakdown of ' if figure.breakdown else 'a '}number"
+            )
+
+
+def _is_number(value: object) -> bool:
+    return value is None or (isinstance(value, int | float) and not isinstance(value, bool))
 
 
 def record(

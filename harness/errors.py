@@ -13,3 +13,15 @@ class HarnessError(Exception):
 
 class PluginUnavailable(HarnessError):
     """A plugin is installed but its optional dependency is missing."""
+
+
+class ParameterError(HarnessError):
+    """A plugin parameter given a value it does not accept.
+
+    ``str()`` is the command-line form (``--param NAME=VALUE: expected ...``);
+    loaders of other sources (experiment files) reword it from the fields.
+    """
+
+    def __init__(self, name: str, value: object, expected: str, shown: str | None = None) -> None:
+        self.name, self.value, self.expected = name, value, expected
+        super().__init__(f"--param {name}={repr(value) if shown is None else shown}: expected {expected}")

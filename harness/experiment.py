@@ -14,8 +14,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from . import plugins
-from .errors import HarnessError
+from . import limits, plugins
+from .errors import HarnessError, ParameterError
 from .interfaces import Dataset, Solver
 from .model import Instance
 from .results.store import RunKey
@@ -67,6 +67,10 @@ class Job:
     label: str
 
 
+#: The most repetitions of each run, and instances generated per block.
+MAX_REPETITIONS = 10_000
+MAX_GENERATED = 100_000
+
 TOP = {"name", "description", "dataset", "repetitions", "memory_limit_mb", "instances", "solvers"}
 BLOCK = {"map", "agents", "scen_type", "scenarios", "generate", "seed"}
 SOLVER = {"solver", "label", "time_limit", "params", "max_agents"}
@@ -90,14 +94,14 @@ def load(path: str | Path) -> Experiment:
     solvers = data.get("solvers")
     if not isinstance(solvers, list) or not solvers:
         raise where.error("solvers", "needs at least one [[solvers]] table")
-    memory = where.integer(data, "memory_limit_mb", "", 8192, minimum=0)
+    memory = where.check(data, "memory_limit_mb", "", limits.memory_limit, 8192)
     experiment = Experiment(
         path=path,
         name=where.text(data, "name", "", path.stem),
         description=where.text(data, "description", "", ""),
         dataset=where.text(data, "dataset", "", "movingai"),
-        repetitions=where.integer(data, "repetitions", "", 1, minimum=1),
-        memory_limit_mb=memory or None,
+        repetitions=where.check(data, "repetitions", "", limits.count, 1, MAX_REPETITIONS, "repetitions"),
+        memory_limit_mb=memory,
         blocks=tuple(_block(where, b, f"instances[{i}].") for i, b in enumerate(blocks)),
         solvers=tuple(_solver(where, s, f"solvers[{i}].") for i, s in enumerate(solvers)),
     )
@@ -119,14 +123,14 @@ def _block(where: _Where, data: Any, prefix: str) -> InstanceBlock:
     scen_type = where.text(data, "scen_type", prefix, "random")
     if scen_type not in ("random", "even"):
         raise where.error(prefix + "scen_type", f"must be 'random' or 'even', got {scen_type!r}")
-    generate = where.integer(data, "generate", prefix, None, minimum=1)
+    generate = where.check(data, "generate", prefix, limits.count, None, MAX_GENERATED, "instances")
     return InstanceBlock(
         map=where.text(data, "map", prefix, ""),
         agents=where.counts(data, "agents", prefix),
         scen_type=scen_type,
         scenarios=where.counts(data, "scenarios", prefix) if "scenarios" in data else (None if generate else (1,)),
         generate=generate,
-        seed=where.integer(data, "seed", prefix, 1, minimum=0),
+        seed=where.check(data, "seed", prefix, limits.seed, 1),
     )
 
 
@@ -137,16 +141,16 @@ def _solver(where: _Where, data: Any, prefix: str) -> SolverEntry:
     name = where.text(data, "solver", prefix, "")
     if not name:
         raise where.error(prefix + "solver", "is required (a solver plugin name, see `harness plugins`)")
-    limit = data.get("time_limit")
-    if isinstance(limit, bool) or not isinstance(limit, (int, float)) or limit <= 0:
-        raise where.error(prefix + "time_limit", f"must be a positive number of seconds, got {limit!r}")
+    if "time_limit" not in data:
+        raise where.error(prefix + "time_limit", "is required (seconds per run)")
+    limit = where.check(data, "time_limit", prefix, limits.time_limit, None)
     params = data.get("params", {})
     if not isinstance(params, dict):
         raise where.error(prefix + "params", "must be a table of solver parameters")
     return SolverEntry(
         name,
         where.text(data, "label", prefix, name),
-        float(limit),
+        limit,
         dict(params),
         where.integer(data, "max_agents", prefix, None, minimum=1),
     )
@@ -171,6 +175,17 @@ class _Where:
         if not isinstance(value, str):
             raise self.error(prefix + key, f"must be a string, got {value!r}")
         return value
+
+    def check(
+        self, data: dict[str, Any], key: str, prefix: str, check: Callable[..., Any], default: Any, *args: Any
+    ) -> Any:
+        """``check`` (from ``harness.limits``) on the field's value, or the default when absent."""
+        if key not in data:
+            return default
+        try:
+            return check(data[key], *args)
+        except HarnessError as error:
+            raise self.error(prefix + key, str(error)) from None
 
     def integer(self, data: dict[str, Any], key: str, prefix: str, default: int | None, minimum: int) -> Any:
         value = data.get(key, default)
@@ -216,6 +231,9 @@ def jobs(experiment: Experiment, notify: Callable[[str], None] = lambda line: No
         try:
             solver_cls = plugins.SOLVERS.get(entry.solver)
             params = solver_cls(**entry.params).params
+        except ParameterError as error:
+            field = f"solvers[{i}].params.{error.name}"
+            raise HarnessError(f"{experiment.path}: {field}: {error.value!r}: expected {error.expected}") from None
         except HarnessError as error:
             raise HarnessError(f"{experiment.path}: solvers[{i}]: {error}") from None
         for instance in chosen:

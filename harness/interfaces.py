@@ -8,6 +8,7 @@ everything else keeps working.
 
 from __future__ import annotations
 
+import math
 import sys
 import time
 from abc import ABC, abstractmethod
@@ -16,17 +17,27 @@ from dataclasses import dataclass, field
 from enum import Enum
 from typing import Any, ClassVar, Literal
 
-from .errors import HarnessError
+from .errors import HarnessError, ParameterError
 from .ledger import InformationLedger
 from .model import Cell, GridMap, Instance, Path, Provenance
+
+#: Words for each parameter type, in ``expected ...`` messages.
+_TYPE_WORDS = {bool: "true or false", int: "an integer", float: "a number", str: "a string"}
+_TRUE, _FALSE = ("1", "true", "yes"), ("0", "false", "no")
 
 
 @dataclass(frozen=True)
 class Parameter:
-    """A solver parameter: its default (whose type converts ``--param`` strings),
-    why it exists, and the values it accepts (``choices``, or the inclusive
-    ``minimum``/``maximum`` of a number). Checked when the solver is built,
-    before any run starts."""
+    """A plugin parameter: its default, why it exists, and the values it
+    accepts: its type (that of the default: bool, int, float or str), then
+    ``choices``, or the inclusive ``minimum``/``maximum`` of a number.
+
+    ``parse`` reads a ``--param`` string, ``convert`` checks a typed value
+    (from an experiment file or Python: a TOML ``"3"`` is a string, ``3.0``
+    not an integer); either returns the value or raises ``ParameterError``
+    naming the parameter, the value and what is allowed. Plugins are built,
+    and so every parameter checked, before any run starts.
+    """
 
     default: Any
     help: str
@@ -34,9 +45,17 @@ class Parameter:
     minimum: float | None = None
     maximum: float | None = None
 
+    def __post_init__(self) -> None:
+        if type(self.default) not in _TYPE_WORDS:
+            raise TypeError(f"a Parameter default must be a bool, int, float or str, got {self.default!r}")
+
+    @property
+    def value_type(self) -> type:
+        return type(self.default)
+
     @property
     def type_name(self) -> str:
-        return type(self.default).__name__
+        return self.value_type.__name__
 
     def describe(self) -> str:
         """The accepted values in words: ``one of a, b`` or ``0 to 10``."""
@@ -48,32 +67,76 @@ class Parameter:
             return f"{low} to {high}"
         return "any " + self.type_name
 
+    def expected(self) -> str:
+        """What a value must be, in words: its type, then its choices or range."""
+        kind = _TYPE_WORDS[self.value_type]
+        if self.choices is not None:
+            return self.describe()
+        if self.minimum is not None and self.maximum is not None:
+            return f"{kind} from {self.minimum:g} to {self.maximum:g}"
+        if self.minimum is not None:
+            return f"{kind} of at least {self.minimum:g}"
+        if self.maximum is not None:
+            return f"{kind} of at most {self.maximum:g}"
+        return kind
+
     def convert(self, name: str, raw: Any) -> Any:
-        if not isinstance(raw, str):
-            value = raw
-        elif isinstance(self.default, bool):
-            lowered = raw.lower()
-            if lowered not in ("1", "0", "true", "false", "yes", "no"):
-                raise HarnessError(f"--param {name}={raw}: expected true or false")
-            value = lowered in ("1", "true", "yes")
-        elif isinstance(self.default, int):
-            try:
-                value = int(raw)
-            except ValueError:
-                raise HarnessError(f"--param {name}={raw}: expected an integer") from None
-        elif isinstance(self.default, float):
-            try:
-                value = float(raw)
-            except ValueError:
-                raise HarnessError(f"--param {name}={raw}: expected a number") from None
-        else:
-            value = raw
-        if self.choices is not None and value not in self.choices:
-            options = ", ".join(str(c) for c in self.choices)
-            raise HarnessError(f"--param {name}={raw}: expected one of {options}")
-        if (self.minimum is not None and value < self.minimum) or (self.maximum is not None and value > self.maximum):
-            raise HarnessError(f"--param {name}={raw}: expected {self.describe()}")
+        """``raw`` checked: it must have the parameter's type already (an int
+        is taken for a float; a bool is not an int; NaN is not a number), then
+        be one of the choices or in the range. Errors show the value as Python
+        writes it (a string plain only for a string parameter)."""
+        value = self._typed(raw)
+        in_range = value is not None and (self.minimum is None or value >= self.minimum)
+        in_range = in_range and (self.maximum is None or value <= self.maximum)
+        if not in_range or (self.choices is not None and value not in self.choices):
+            plain = raw if isinstance(raw, str) and self.value_type is str else None
+            raise ParameterError(name, raw, self.expected(), plain)
         return value
+
+    def parse(self, name: str, text: str) -> Any:
+        """A command-line string (``--param NAME=TEXT``) as the parameter's type, checked."""
+        value = text if self.value_type is str else _parse(self.value_type, text.strip())
+        try:
+            return self.convert(name, text if value is None else value)
+        except ParameterError:
+            raise ParameterError(name, text, self.expected(), shown=text) from None
+
+    def _typed(self, raw: Any) -> Any:
+        """``raw`` as this parameter's type, or None when it is not one."""
+        kind = self.value_type
+        if kind is float and isinstance(raw, int) and not isinstance(raw, bool):
+            return float(raw)
+        if type(raw) is not kind or (isinstance(raw, float) and math.isnan(raw)):
+            return None
+        return raw
+
+
+def _parse(kind: type, text: str) -> Any:
+    """A command-line string as ``kind`` (bool, int or float), or None."""
+    if kind is bool:
+        lowered = text.lower()
+        return True if lowered in _TRUE else False if lowered in _FALSE else None
+    try:
+        value = kind(text)
+    except (ValueError, OverflowError):
+        return None
+    return None if kind is float and math.isnan(value) else value
+
+
+def parse_texts(parameters: dict[str, Parameter], texts: dict[str, str]) -> dict[str, Any]:
+    """``--param`` strings as typed values, each by its parameter (unknown
+    names are kept as given, for ``resolve`` to refuse with the known ones)."""
+    return {key: parameters[key].parse(key, text) if key in parameters else text for key, text in texts.items()}
+
+
+def resolve(owner: str, parameters: dict[str, Parameter], given: dict[str, Any]) -> dict[str, Any]:
+    """Every parameter's value: the given ones converted, the rest defaulted.
+    An unknown name or a value a parameter refuses is one ``HarnessError``."""
+    unknown = sorted(set(given) - set(parameters))
+    if unknown:
+        known = ", ".join(sorted(parameters)) or "none"
+        raise HarnessError(f"{owner}: unknown parameter {unknown[0]!r} (known: {known})")
+    return {key: spec.convert(key, given[key]) if key in given else spec.default for key, spec in parameters.items()}
 
 
 class Better(Enum):
@@ -126,6 +189,10 @@ class Plugin(ABC):
 
     name: ClassVar[str]
     requires: ClassVar[tuple[str, ...]] = ()
+    #: Parameters the plugin accepts, each with its type, range and choices:
+    #: a solver's through ``--param KEY=VALUE`` and experiment files, an
+    #: executor's as its options. ``harness plugins NAME`` lists them.
+    parameters: ClassVar[dict[str, Parameter]] = {}
 
 
 Status = Literal["solved", "unsolved", "infeasible", "timeout"]
@@ -170,8 +237,6 @@ class Solver(Plugin):
     """A MAPF method. Subclasses declare ``parameters`` and implement ``solve``."""
 
     version: ClassVar[str] = "0"
-    #: Parameters accepted through ``--param KEY=VALUE``.
-    parameters: ClassVar[dict[str, Parameter]] = {}
     #: True for methods planning with every agent's state (CBS, PP): tables may
     #: show them as "full information" while still reporting the measured IU.
     central: ClassVar[bool] = False
@@ -180,14 +245,7 @@ class Solver(Plugin):
     statistics: ClassVar[tuple[Statistic, ...]] = ()
 
     def __init__(self, **params: Any) -> None:
-        unknown = sorted(set(params) - set(self.parameters))
-        if unknown:
-            known = ", ".join(sorted(self.parameters)) or "none"
-            raise HarnessError(f"solver {self.name}: unknown parameter {unknown[0]!r} (known: {known})")
-        self.params = {
-            key: spec.convert(key, params[key]) if key in params else spec.default
-            for key, spec in self.parameters.items()
-        }
+        self.params = resolve(f"solver {self.name}", self.parameters, params)
 
     @abstractmethod
     def solve(self, instance: Instance, context: SolveContext) -> SolverOutput:
@@ -208,6 +266,9 @@ class Meter(Plugin):
 
     figures: ClassVar[tuple[Statistic, ...]] = ()
 
+    def __init__(self, **params: Any) -> None:
+        self.params = resolve(f"meter {self.name}", self.parameters, params)
+
     @abstractmethod
     def measure(self, instance: Instance, paths: Sequence[Path] | None, ledger: InformationLedger) -> dict[str, Any]:
         """Figures for one run, keyed by metric name; ``paths`` is None when unsolved."""
@@ -226,11 +287,21 @@ class ExecutionReport:
 
 
 class Executor(Plugin):
-    """Carries a validated plan out, step by step, on robots or a simulator."""
+    """Carries a validated plan out, step by step, on robots or a simulator.
+
+    Its ``parameters`` are the options ``execute`` is given, checked with
+    ``options`` before anything moves.
+    """
+
+    @classmethod
+    def options(cls, given: dict[str, Any]) -> dict[str, Any]:
+        """Every option's value (given ones checked, the rest defaulted), or one ``HarnessError``."""
+        return resolve(f"executor {cls.name}", cls.parameters, given)
 
     @abstractmethod
     def execute(self, instance: Instance, paths: Sequence[Path], options: dict[str, Any]) -> ExecutionReport:
-        """Execute ``paths`` in lockstep and report; never modify the plan."""
+        """Execute ``paths`` in lockstep and report; never modify the plan.
+        ``options`` come from ``options()``: every parameter present, typed."""
 
 
 @dataclass(frozen=True)

@@ -116,6 +116,10 @@ class Instance:
     starts: tuple[Cell, ...]
     goals: tuple[Cell, ...]
     provenance: Provenance = field(default_factory=lambda: Provenance("adhoc", "adhoc", 0))
+    #: The files the instance was read from, as ``(name, sha256)`` pairs (the
+    #: map, then the scenario): stored with each run, so that a command redrawing
+    #: the run can tell when the files changed since. Empty for generated ones.
+    sources: tuple[tuple[str, str], ...] = field(default=(), compare=False)
 
     def __post_init__(self) -> None:
         if len(self.starts) != len(self.goals):

@@ -37,7 +37,7 @@ class PluginRecord:
     distribution: str
     version: str
     builtin: bool
-    status: str = "loaded"  # or "unavailable: <reason>"
+    status: str = "loaded"  # or "unavailable: <reason>", or "failed: <what raised>"
     hooks: list[str] = field(default_factory=list)
     provides: list[str] = field(default_factory=list)
 
@@ -73,11 +73,36 @@ def load() -> None:
         except ImportError as error:
             record.status = f"unavailable: {error}"
             continue
-        record.version = str(getattr(module, "__version__", record.version))
-        if pm.is_registered(module):
+        except Exception as error:  # a broken plugin is listed, and every other command keeps working
+            record.status = f"failed: {_described(error)} while importing {point.value}"
             continue
-        pm.register(module, name=point.name)
-    pm.check_pending()
+        record.version = str(getattr(module, "__version__", record.version))
+        if not pm.is_registered(module):
+            _register_checked(module, record)
+
+
+def _register_checked(module: object, record: PluginRecord) -> None:
+    """Register an entry point's module; one whose hooks do not match a hook
+    specification (a misspelt name, a wrong argument) is unregistered again and
+    its record says why."""
+    pm.register(module, name=record.name)
+    try:
+        pm.check_pending()
+    except pluggy.PluginValidationError as error:
+        pm.unregister(module)
+        record.status = f"failed: {error}"
+
+
+def _described(error: BaseException) -> str:
+    """An exception in one line: its type and its first line."""
+    first = str(error).strip().splitlines()
+    return f"{type(error).__name__}: {first[0]}" if first else type(error).__name__
+
+
+def failed() -> dict[str, str]:
+    """Plugins that failed to load or to register their classes, with why."""
+    load()
+    return {name: r.status for name, r in _records.items() if r.status.startswith("failed")}
 
 
 def register_plugin(plugin: object, name: str) -> None:
@@ -110,7 +135,8 @@ class Kind(Generic[P]):
         load()
         found: dict[str, tuple[type[P], str]] = {}
         for impl in getattr(pm.hook, self.hook).get_hookimpls():
-            impl.function(register=self._register_into(found, impl.plugin_name))
+            register = self._register_into(found, impl.plugin_name)
+            _call_hook(impl, self.hook, register=register)
         return found
 
     def _register_into(self, found: dict[str, tuple[type[P], str]], owner: str) -> Callable[[type[P]], None]:
@@ -144,7 +170,9 @@ class Kind(Generic[P]):
         cls = table.get(name)
         if cls is None:
             available = ", ".join(sorted(table)) or "none"
-            raise HarnessError(f"unknown {self.name} {name!r} (available: {available})")
+            broken = ", ".join(sorted(failed()))
+            hint = f"; failed to load: {broken} (see `harness plugins`)" if broken else ""
+            raise HarnessError(f"unknown {self.name} {name!r} (available: {available}){hint}")
         missing = missing_requirements(cls)
         if missing:
             raise PluginUnavailable(
@@ -176,9 +204,24 @@ def find(name: str) -> tuple[Kind[Any], type[Plugin]]:
     raise HarnessError(f"no plugin class called {name!r} (known: {', '.join(known)})")
 
 
+def _call_hook(impl: Any, hook: str, **kwargs: Any) -> None:
+    """Call one plugin's hook implementation. A ``HarnessError`` (a name
+    registered twice) stops the command; anything else is the plugin's bug:
+    its record says what raised and the other plugins go on."""
+    try:
+        impl.function(**kwargs)
+    except HarnessError:
+        raise
+    except Exception as error:
+        record = _records.get(impl.plugin_name)
+        if record is not None:
+            record.status = f"failed: {_described(error)} in {hook}"
+
+
 def add_commands(cli: Any) -> None:
     load()
-    pm.hook.register_commands(cli=cli)
+    for impl in pm.hook.register_commands.get_hookimpls():
+        _call_hook(impl, "register_commands", cli=cli)
 
 
 def records() -> list[PluginRecord]:

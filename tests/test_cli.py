@@ -56,7 +56,7 @@ def test_generated_instances_on_the_builtin_dataset(tmp_path: Path) -> None:
         ),
         (["--solver", "pp", "--agents", "10:x"], "--agents '10:x': expected a list like 10,20,30 or 10:100:10"),
         (["--solver", "pp", "--param", "colour=red"], "solver pp: unknown parameter 'colour' (known: order, restarts)"),
-        (["--solver", "pp", "--param", "restarts=many"], "--param restarts=many: expected an integer"),
+        (["--solver", "pp", "--param", "restarts=many"], "--param restarts=many: expected an integer of at least 0"),
         (["--solver", "pp", "--dataset", "nope"], "unknown dataset 'nope' (available: builtin, movingai)"),
         (
             ["--solver", "pp", "--map", "den312d", "--scen", "1"],

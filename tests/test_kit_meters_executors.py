@@ -53,7 +53,7 @@ def test_ledger_round_trips_through_arrays() -> None:
 
 def test_dry_run_counts_lockstep_messages() -> None:
     inst = instance(grid("..."), [(0, 0), (0, 2)], [(0, 1), (0, 2)])
-    report = DryRun().execute(inst, [[(0, 0), (0, 1)], [(0, 2)]], {})
+    report = DryRun().execute(inst, [[(0, 0), (0, 1)], [(0, 2)]], DryRun.options({}))
     # One step: each of the 2 robots gets a command and sends 2 acknowledgements.
     assert (report.completed, report.steps, report.messages) == (True, 1, 6)
 

@@ -15,7 +15,7 @@ import misbehaving
 import pytest
 from click.testing import CliRunner
 
-from harness import Dataset, Meter, hookimpl, hookspecs, plugins
+from harness import Dataset, Meter, Statistic, hookimpl, hookspecs, plugins
 from harness.cli import build
 from harness.errors import HarnessError
 from harness.results.store import ResultStore
@@ -223,6 +223,73 @@ def test_external_plugins_load_by_entry_point_and_the_variable_selects(tmp_path:
     builtin = {"pp", "icmapf", "cbs", "movingai", "ledger", "dry-run"}
     assert set(_plugins_json(tmp_path, "")) == builtin
     assert set(_plugins_json(tmp_path, "fake")) == builtin | {"fake"}
+
+
+BROKEN = {
+    "exploding": "raise RuntimeError('cannot find the model weights')\n",
+    "typo": "from harness import hookimpl\n@hookimpl\ndef register_solver(register):\n    pass\n",
+    "faulty": "from harness import hookimpl\n@hookimpl\ndef register_solvers(register):\n    raise ValueError('bad config')\n",
+    "noisy": "from harness import hookimpl\n@hookimpl\ndef register_commands(cli):\n    raise KeyError('cli')\n",
+}
+
+
+def test_plugins_that_fail_to_load_are_listed_and_every_other_command_works(tmp_path: Path) -> None:
+    for name, body in BROKEN.items():
+        info = tmp_path / f"harness_{name}-1.0.dist-info"
+        info.mkdir()
+        (info / "METADATA").write_text(f"Metadata-Version: 2.1\nName: harness_{name}\nVersion: 1.0\n")
+        (info / "entry_points.txt").write_text(f"[harness]\n{name} = harness_{name}_mod\n")
+        (tmp_path / f"harness_{name}_mod.py").write_text(body)
+    env = dict(os.environ, PYTHONPATH=str(tmp_path))
+    env.pop("HARNESS_LOAD_PLUGINS", None)
+
+    def harness_cli(*args: str) -> subprocess.CompletedProcess[str]:
+        return subprocess.run([sys.executable, "-m", "harness", *args], env=env, capture_output=True, text=True)
+
+    listed = {r["name"]: r["status"] for r in json.loads(harness_cli("plugins", "--json").stdout)}
+    assert (
+        listed["exploding"]
+        == "failed: RuntimeError: cannot find the model weights while importing harness_exploding_mod"
+    )
+    assert listed["typo"].startswith("failed: unknown hook 'register_solver' in plugin")
+    assert listed["faulty"] == "failed: ValueError: bad config in register_solvers"
+    assert listed["noisy"] == "failed: KeyError: 'cli' in register_commands"
+    assert listed["pp"] == "loaded"
+    helped = harness_cli("--help")
+    assert helped.returncode == 0 and "Traceback" not in helped.stderr
+    out = tmp_path / "r.db"
+    ran = harness_cli("run", "--solver", "pp", "--dataset", "builtin", "--agents", "2", "--out", str(out), "--json")
+    assert ran.returncode == 0 and json.loads(ran.stdout)["status"] == "solved", ran.stderr
+    missing = harness_cli("run", "--solver", "learned", "--dataset", "builtin", "--out", str(out))
+    assert missing.returncode == 2 and "Traceback" not in missing.stderr
+    assert missing.stderr.strip().endswith("failed to load: exploding, faulty, noisy, typo (see `harness plugins`)")
+
+
+class RaisingMeter(Meter):
+    name = "fragile"
+    figures = (Statistic("fragile_hops", "hops, until it breaks"),)
+
+    def measure(self, instance, paths, ledger):  # type: ignore[no-untyped-def]
+        if instance.agents > 2:
+            raise ZeroDivisionError("no hops to divide by")
+        return {"fragile_hops": "many"} if instance.agents == 2 else {"fragile_hops": 3}
+
+
+def test_a_meter_that_raises_marks_its_figures_failed_and_the_run_is_kept(registered, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    registered(SimpleNamespace(register_meters=hookimpl(lambda register: register(RaisingMeter))), "fragile")
+    out = tmp_path / "r.db"
+    result = CliRunner().invoke(build(), ["run", "--solver", "pp", "--dataset", "builtin", "--map", "corridor-9x3",
+                                          "--agents", "1:3", "--out", str(out)])  # fmt: skip
+    assert result.exit_code == 0, result.output
+    with ResultStore(out) as store:
+        rows = {row["agents"]: row for row in store.runs()}
+    assert {n: row["status"] for n, row in rows.items()} == {1: "solved", 2: "solved", 3: "solved"}
+    metrics = {n: json.loads(row["metrics"]) for n, row in rows.items()}
+    assert metrics[1]["fragile_hops"] == 3 and "meter_errors" not in metrics[1]
+    assert metrics[2]["meter_errors"] == {"fragile": "TypeError: figure fragile_hops is 'many', not a number"}
+    assert metrics[3]["meter_errors"] == {"fragile": "ZeroDivisionError: no hops to divide by"}
+    assert all(isinstance(metrics[n]["information_units"], int) for n in rows)  # the other meter measured each run
+    assert [rows[n]["fragile_hops"] for n in (1, 2, 3)] == [3, None, None]
 
 
 # --- meta-tests: the plugin surface stays honest --------------------------------

@@ -46,12 +46,12 @@ def description(cls: type[Plugin], kind: str) -> dict[str, Any]:
     """What ``harness plugins NAME --json`` prints for one plugin class."""
     doc = (cls.__doc__ or sys.modules[cls.__module__].__doc__ or "").strip().split("\n\n")[0]
     entry: dict[str, Any] = {"name": cls.name, "kind": kind, "summary": " ".join(doc.split())}
+    entry["parameters"] = {
+        key: {"type": p.type_name, "default": p.default, "accepts": p.describe(), "help": p.help}
+        for key, p in cls.parameters.items()
+    }
     if issubclass(cls, Solver):
         entry["version"] = cls.version
-        entry["parameters"] = {
-            key: {"type": p.type_name, "default": p.default, "accepts": p.describe(), "help": p.help}
-            for key, p in cls.parameters.items()
-        }
         entry["statistics"] = [_declared(s) for s in cls.statistics]
     if issubclass(cls, Meter):
         entry["figures"] = [_declared(s) for s in cls.figures]
@@ -78,7 +78,7 @@ def _describe(name: str, as_json: bool) -> None:
         return
     click.echo(f"{kind.name} {entry['name']}: {entry['summary']} ({entry['status']})")
     if entry.get("parameters"):
-        table = Table(title="parameters (--param KEY=VALUE)")
+        table = Table(title="parameters (--param KEY=VALUE)" if kind is plugins.SOLVERS else "parameters")
         for heading in ("parameter", "type", "default", "accepts", "help"):
             table.add_column(heading, overflow="fold")
         for key, p in entry["parameters"].items():

@@ -10,9 +10,11 @@ import click
 from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
-from .. import plugins
+from .. import limits, plugins
 from ..campaign import run_all
 from ..errors import HarnessError
+from ..interfaces import parse_texts
+from ..limits import checked
 from ..model import Instance
 from ..results.store import ResultStore
 from ..results.summary import run_json
@@ -20,6 +22,9 @@ from ..runner import limit_threads
 from ..selection import Selection, parse_list
 from ..selection import instances as instances_of
 from .output import print_table
+
+#: The most instances ``--instances`` generates per map.
+MAX_INSTANCES = 100_000
 
 
 def _params(pairs: tuple[str, ...]) -> dict[str, str]:
@@ -71,9 +76,11 @@ def command(
     limit_threads()
     solver_cls = plugins.SOLVERS.get(solver)
     source = plugins.DATASETS.get(dataset)()
-    limit = time_limit if time_limit is not None else 60.0
-    if limit <= 0:
-        raise HarnessError(f"--time-limit {limit:g}: must be positive")
+    limit = checked("--time-limit", limits.time_limit, 60.0 if time_limit is None else time_limit)
+    memory = checked("--memory-limit", limits.memory_limit, memory_limit)
+    checked("--seed", limits.seed, seed)
+    if instances is not None:
+        checked("--instances", limits.count, instances, MAX_INSTANCES, "instances")
     if instances is not None and scen is not None:
         raise HarnessError("--scen and --instances choose different instance sources; give one")
     selection = Selection(
@@ -84,12 +91,13 @@ def command(
         instances=instances,
         seed=seed,
     )
-    params = solver_cls(**_params(param_pairs)).params  # a bad parameter fails before anything is written
+    given = parse_texts(solver_cls.parameters, _params(param_pairs))
+    params = solver_cls(**given).params  # a bad parameter fails before anything is written
     chosen = instances_of(source, selection, lambda line: click.echo(line, err=True))
     err = Console(stderr=True)
     with ResultStore(out) as store:
         with _Progress(err, len(chosen)) as progress:
-            rows = run_all(solver_cls, params, chosen, store, limit, memory_limit, seed, force, progress.event)
+            rows = run_all(solver_cls, params, chosen, store, limit, memory, seed, force, progress.event)
     if as_json:
         for row, reused in rows:
             click.echo(json.dumps(run_json(row, reused)))

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import re
 import sys
 from typing import Any
 
@@ -11,11 +12,20 @@ from rich.console import Console
 from rich.live import Live
 from rich.table import Table
 
+from .. import limits
 from ..errors import HarnessError
 from ..experiment import Job, jobs, load
+from ..limits import checked
 from ..results.store import ResultStore
 from ..runner import limit_threads
 from ..sweep import Backend, DaskBackend, LocalBackend, Progress, run_sweep
+
+#: The most runs at once: far more than any machine's cores, few enough that threads start.
+MAX_WORKERS = 4096
+#: ``local``, or a scheduler address: ``[tcp|tls|ucx|inproc|ws|wss://]host[:port]``.
+DASK_ADDRESS = re.compile(
+    r"^(?:local|(?:(?:tcp|tls|ucx|inproc|ws|wss)://)?(?:[A-Za-z0-9_.-]+|\[[0-9A-Fa-f:.]+\])(?::(?P<port>\d{1,5}))?)$"
+)
 
 
 @click.command("sweep")
@@ -27,8 +37,11 @@ def command(experiment: str, workers: int | None, dask_address: str | None, out:
     """Run every (solver, instance, repetition) of EXPERIMENT.toml not yet recorded."""
     limit_threads()
     spec = load(experiment)
-    if workers is not None and workers < 1:
-        raise HarnessError(f"--workers {workers}: must be at least 1")
+    if workers is not None:
+        checked("--workers", limits.count, workers, MAX_WORKERS, "workers")
+    address = DASK_ADDRESS.match(dask_address) if dask_address is not None else None
+    if dask_address is not None and (address is None or int(address["port"] or 0) > 65535):
+        raise HarnessError(f"--dask {dask_address!r}: expected 'local' or a scheduler address like tcp://host:8786")
     count = workers or os.cpu_count() or 1
     planned = jobs(spec, lambda line: click.echo(line, err=True))
     path = out or f"results/{spec.name}.db"

@@ -20,7 +20,8 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from ..interfaces import Executor, Meter, SolveContext, Solver, SolverOutput
+from ..errors import HarnessError
+from ..interfaces import Executor, Meter, Plugin, SolveContext, Solver, SolverOutput
 from ..ledger import InformationLedger
 from ..model import Cell, GridMap, Instance, Provenance
 from ..runner import RunResult, kill_after, run_isolated
@@ -110,6 +111,21 @@ def params_label(params: dict[str, Any] | None) -> str:
     return ",".join(f"{key}={value}" for key, value in sorted((params or {}).items()))
 
 
+def _check_parameters(cls: type[Plugin]) -> None:
+    """Every declared parameter has help text, and its default and choices are
+    values it accepts (of its type, in its range)."""
+    for key, spec in cls.parameters.items():
+        if not spec.help:
+            raise ConformanceError(f"{cls.name}: parameter {key} has no help text")
+        for value in (spec.default, *(spec.choices or ())):
+            try:
+                spec.convert(key, value)
+            except HarnessError as error:
+                raise ConformanceError(
+                    f"{cls.name}: parameter {key} refuses its own value {value!r} ({error})"
+                ) from None
+
+
 def solver_checks(solver_cls: type[Solver], params: dict[str, Any] | None = None) -> list[Check]:
     """Every check a solver plugin must pass, with ``params`` (default: the
     declared defaults). Unknown or malformed parameters fail at once."""
@@ -119,10 +135,7 @@ def solver_checks(solver_cls: type[Solver], params: dict[str, Any] | None = None
     def class_contract() -> None:
         if not isinstance(getattr(solver_cls, "name", None), str) or not solver_cls.name:
             raise ConformanceError(f"{solver_cls.__qualname__} needs a non-empty name")
-        for key, spec in solver_cls.parameters.items():
-            if not spec.help:
-                raise ConformanceError(f"{solver_cls.name}: parameter {key} has no help text")
-            spec.convert(key, spec.default)  # the default must be one of the accepted values
+        _check_parameters(solver_cls)
         for statistic in solver_cls.statistics:
             if not statistic.help:
                 raise ConformanceError(f"{solver_cls.name}: statistic {statistic.name} has no help text")
@@ -222,7 +235,18 @@ def meter_checks(meter_cls: type[Meter]) -> list[Check]:
         if undeclared:
             raise ConformanceError(f"{meter_cls.name}: measure() returns undeclared figures {undeclared}")
 
-    checks = (figures_are_plain_data, empty_ledger, leaves_inputs_alone, deterministic, declares_its_figures)
+    def parameters_declared() -> None:
+        _check_parameters(meter_cls)
+        meter_cls()  # defaults alone must construct it
+
+    checks = (
+        parameters_declared,
+        figures_are_plain_data,
+        empty_ledger,
+        leaves_inputs_alone,
+        deterministic,
+        declares_its_figures,
+    )
     return [Check(f"{meter_cls.name}:{f.__name__}", f) for f in checks]
 
 
@@ -237,7 +261,7 @@ def executor_checks(executor_cls: type[Executor], options: dict[str, Any] | None
     def executes_a_valid_plan() -> None:
         assert not validate(inst, plan), "kit plan must be valid"
         frozen = copy.deepcopy(plan)
-        report = executor_cls().execute(inst, plan, dict(options or {}))
+        report = executor_cls().execute(inst, plan, executor_cls.options(dict(options or {})))
         if plan != frozen:
             raise ConformanceError(f"{executor_cls.name}: execute() modified the plan")
         if not report.completed or report.problems:
@@ -249,8 +273,14 @@ def executor_checks(executor_cls: type[Executor], options: dict[str, Any] | None
 
     def refuses_a_collision() -> None:
         swap = [[(1, 2), (1, 3)], [(1, 3), (1, 2)]]
-        report = executor_cls().execute(instance(BAY, [(1, 2), (1, 3)], [(1, 3), (1, 2)]), swap, dict(options or {}))
+        report = executor_cls().execute(
+            instance(BAY, [(1, 2), (1, 3)], [(1, 3), (1, 2)]), swap, executor_cls.options(dict(options or {}))
+        )
         if report.completed and not report.problems:
             raise ConformanceError(f"{executor_cls.name}: executed a swap of two robots without complaint")
 
-    return [Check(f"{executor_cls.name}:{f.__name__}", f) for f in (executes_a_valid_plan, refuses_a_collision)]
+    def parameters_declared() -> None:
+        _check_parameters(executor_cls)
+
+    checks = (parameters_declared, executes_a_valid_plan, refuses_a_collision)
+    return [Check(f"{executor_cls.name}:{f.__name__}", f) for f in checks]

@@ -12,7 +12,7 @@ from __future__ import annotations
 from collections.abc import Callable, Sequence
 from typing import Any
 
-from harness import ExecutionReport, Executor, Instance, hookimpl
+from harness import ExecutionReport, Executor, Instance, Parameter, hookimpl
 from harness.model import Cell, Path, position
 
 __version__ = "0.1.0"
@@ -22,11 +22,16 @@ HEADINGS = {(-1, 0): 90, (1, 0): 270, (0, -1): 180, (0, 1): 0}
 
 class DryRun(Executor):
     name = "dry-run"
+    parameters = {
+        "initial_heading": Parameter(
+            0, "degrees every robot faces at the start (0: +col, 90: -row)", choices=(0, 90, 180, 270)
+        ),
+    }
 
     def execute(self, instance: Instance, paths: Sequence[Path], options: dict[str, Any]) -> ExecutionReport:
         robots = len(paths)
         horizon = max((len(p) for p in paths), default=1)
-        heading = [int(options.get("initial_heading", 0))] * robots
+        heading = [options["initial_heading"]] * robots
         trace: list[list[Cell]] = [[position(p, 0) for p in paths]]
         problems: list[str] = []
         messages = 0
