@@ -5,8 +5,10 @@ from __future__ import annotations
 import hashlib
 import io
 import json
+import os
 import shutil
 import zipfile
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -19,6 +21,7 @@ from harness.instances import generate, largest_component
 from harness.interfaces import Dataset
 from harness.model import GridMap, Provenance
 from harness.movingai import read_map, read_scen
+from harness.testing.fixtures import harness, user_error
 
 # Free cells of each mirror map, as its README states them.
 FREE_CELLS = {
@@ -247,3 +250,126 @@ def test_missing_required_archive(tmp_path: Path, data_dir: Path) -> None:
     dataset = plugins.DATASETS.get("movingai")(notify=lambda line: None)
     with pytest.raises(HarnessError, match=r"mapf-map\.zip: not found at the source"):
         dataset.fetch(str(tmp_path / "empty"))
+
+
+# --- installs are whole or not at all -------------------------------------------
+
+
+def _members(archive: Path) -> dict[str, bytes]:
+    with zipfile.ZipFile(archive) as bundle:
+        return {m.filename: bundle.read(m) for m in bundle.infolist() if not m.is_dir()}
+
+
+def _one_map(mirror: Path) -> bytes:
+    """A map archive unlike the mirror's: only ``empty-16-16``."""
+    return _zip({"empty-16-16.map": _members(mirror / "mapf-map.zip")["empty-16-16.map"]})
+
+
+def _second_corrupt(source: Path, mirror: Path) -> str:
+    (source / "mapf-map.zip").write_bytes(_one_map(mirror))
+    (source / "mapf-scen-random.zip").write_bytes((mirror / "mapf-scen-random.zip").read_bytes()[:5000])
+    return f"{(source / 'mapf-scen-random.zip').as_uri()}: corrupted archive (File is not a zip file)"
+
+
+def _second_missing(source: Path, mirror: Path) -> str:
+    (source / "mapf-map.zip").write_bytes(_one_map(mirror))
+    return f"{(source / 'mapf-scen-random.zip').as_uri()}: not found at the source"
+
+
+def _second_checksum_wrong(source: Path, mirror: Path) -> str:
+    (source / "mapf-map.zip").write_bytes(_one_map(mirror))
+    shutil.copy(mirror / "mapf-scen-random.zip", source)
+    (source / "SHA256SUMS").write_text("0" * 64 + "  mapf-scen-random.zip\n")
+    got = hashlib.sha256((mirror / "mapf-scen-random.zip").read_bytes()).hexdigest()
+    return f"{(source / 'mapf-scen-random.zip').as_uri()}: checksum mismatch (expected {'0' * 64}, got {got})"
+
+
+def _maps_empty(source: Path, mirror: Path) -> str:
+    (source / "mapf-map.zip").write_bytes(_zip({}))
+    shutil.copy(mirror / "mapf-scen-random.zip", source)
+    names = "mapf-map.zip, mapf-scen-random.zip, mapf-scen-even.zip"
+    root = source.parent / "data" / "movingai"
+    return f"{source.as_uri()}/: the archives ({names}) hold no .map file; {root} is unchanged"
+
+
+def _scen_map_absent(source: Path, mirror: Path) -> str:
+    maps = _members(mirror / "mapf-map.zip")
+    del maps["room-32-32-4.map"]
+    (source / "mapf-map.zip").write_bytes(_zip(maps))
+    shutil.copy(mirror / "mapf-scen-random.zip", source)
+    return (
+        f"{source.as_uri()}/mapf-scen-random.zip: scen-random/room-32-32-4-random-1.scen: its map 'room-32-32-4' "
+        f"is not in the archives; {source.parent / 'data' / 'movingai'} is unchanged"
+    )
+
+
+def _scen_row_names_another_map(source: Path, mirror: Path) -> str:
+    shutil.copy(mirror / "mapf-map.zip", source)
+    scens = _members(mirror / "mapf-scen-random.zip")
+    scens["scen-random/empty-16-16-random-1.scen"] = b"version 1\n0\tempty-16-16.map\t16\t16\t0\t0\t1\t1\t2\n" + (
+        b"0\tden312d.map\t16\t16\t1\t0\t2\t1\t2\n"
+    )
+    (source / "mapf-scen-random.zip").write_bytes(_zip(scens))
+    return (
+        f"{source.as_uri()}/mapf-scen-random.zip: scen-random/empty-16-16-random-1.scen: line 3 names map "
+        f"'den312d.map', not empty-16-16.map; {source.parent / 'data' / 'movingai'} is unchanged"
+    )
+
+
+def _files_under(root: Path) -> dict[str, bytes]:
+    return {p.relative_to(root).as_posix(): p.read_bytes() for p in root.rglob("*") if p.is_file()}
+
+
+@pytest.mark.parametrize(
+    "make_source",
+    [
+        _second_corrupt,
+        _second_missing,
+        _second_checksum_wrong,
+        _maps_empty,
+        _scen_map_absent,
+        _scen_row_names_another_map,
+    ],
+)
+def test_a_refused_fetch_leaves_the_installed_dataset_and_its_record(
+    tmp_path: Path, data_dir: Path, mirror: Path, make_source: Callable[[Path, Path], str]
+) -> None:
+    assert data_dir == tmp_path / "data"
+    assert harness("datasets", "fetch", "movingai", "--from", str(mirror)).exit_code == 0
+    before = _files_under(data_dir / "movingai")
+    source = tmp_path / "source"
+    source.mkdir()
+    line = make_source(source, mirror)
+    user_error(harness("datasets", "fetch", "movingai", "--from", str(source)), line)
+    assert _files_under(data_dir / "movingai") == before
+    assert {p.name for p in data_dir.iterdir()} == {"movingai", ".movingai.lock", os.readlink(data_dir / "movingai")}
+    dataset = plugins.DATASETS.get("movingai")(notify=lambda line: None)
+    assert dataset.maps() == sorted(FREE_CELLS)
+    assert dataset.scenario("room-32-32-4", "random", 1, 3).agents == 3
+
+
+@pytest.mark.parametrize("command", ["datasets fetch movingai", "run --solver pp --dataset movingai --out r.db"])
+def test_a_data_dir_that_is_a_file_is_named_in_one_line(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, command: str
+) -> None:
+    path = tmp_path / "cache"
+    path.write_text("not a folder\n")
+    monkeypatch.setenv("HARNESS_DATA_DIR", str(path))
+    monkeypatch.chdir(tmp_path)
+    user_error(harness(*command.split()), f"HARNESS_DATA_DIR {path}: is a file, not a directory")
+    assert path.read_text() == "not a folder\n" and sorted(p.name for p in tmp_path.iterdir()) == ["cache"]
+
+
+def test_a_data_dir_under_a_file_is_named_in_one_line(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    (tmp_path / "cache").write_text("")
+    monkeypatch.setenv("HARNESS_DATA_DIR", str(tmp_path / "cache" / "sub"))
+    user_error(harness("datasets", "fetch", "movingai"),
+               f"HARNESS_DATA_DIR {tmp_path / 'cache' / 'sub'}: cannot write into it (Not a directory)")  # fmt: skip
+
+
+@pytest.mark.skipif(os.geteuid() == 0, reason="root writes into read-only folders")
+def test_an_unwritable_data_dir_is_named_in_one_line(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    (tmp_path / "cache").mkdir(mode=0o555)
+    monkeypatch.setenv("HARNESS_DATA_DIR", str(tmp_path / "cache"))
+    user_error(harness("datasets", "fetch", "movingai"),
+               f"HARNESS_DATA_DIR {tmp_path / 'cache'}: cannot write into it (Permission denied)")  # fmt: skip

@@ -7,13 +7,14 @@ import re
 import sys
 import tomllib
 from collections.abc import Callable
+from dataclasses import replace
 from functools import cached_property
-from pathlib import Path
+from pathlib import Path, PurePosixPath
 from typing import Any
 
 from harness import Dataset, hookimpl
 from harness.errors import HarnessError
-from harness.fetch import bundled_datasets, data_dir, fetch_archives
+from harness.fetch import bundled_datasets, data_dir, fetch_archives, normalise_source, recover, sha256
 from harness.instances import from_scen
 from harness.model import GridMap, Instance, Provenance
 from harness.movingai import read_map, read_scen
@@ -98,7 +99,33 @@ class FileDataset(Dataset):
             listed = ", ".join(map(str, have)) if have else "none: use --instances N --seed S"
             raise HarnessError(f"map {map_name} has no {scen_type} scenario {number} (available: {listed})")
         provenance = Provenance(self.name, map_name, agents, scen_type=scen_type, scen=number)
-        return from_scen(grid, read_scen(path), agents, provenance, path)
+        instance = from_scen(grid, read_scen(path), agents, provenance, path)
+        return replace(instance, sources=(self._source(self.index[0][map_name]), self._source(path)))
+
+    @cached_property
+    def _digests(self) -> dict[tuple[Path, int, int], str]:
+        return {}
+
+    def _source(self, path: Path) -> tuple[str, str]:
+        """The file's name in the dataset and its sha256, stored with each run
+        (hashed once per file and version: a sweep reads a file for many runs)."""
+        stat = path.stat()
+        key = (path, stat.st_mtime_ns, stat.st_size)
+        if key not in self._digests:
+            self._digests[key] = sha256(path)
+        return path.relative_to(self.root).as_posix(), self._digests[key]
+
+
+def _missing_map(path: Path, expected: str, maps: set[str]) -> str | None:
+    """What is wrong with scenario file ``path`` (named after map ``expected``)
+    given the maps at hand: its map absent, or a row naming another map."""
+    if expected not in maps:
+        return f"its map {expected!r} is not in the archives"
+    for number, line in enumerate(path.read_text(errors="replace").splitlines()[1:], start=2):
+        fields = line.split("\t")
+        if len(fields) > 1 and PurePosixPath(fields[1]).name.removesuffix(".map") != expected:
+            return f"line {number} names map {fields[1]!r}, not {expected}.map"
+    return None
 
 
 class MovingAI(FileDataset):
@@ -120,12 +147,17 @@ class MovingAI(FileDataset):
 
     def ensure(self) -> None:
         if not self.fetched:
+            recover(self.root)
+        if not self.fetched:
             self.fetch()
 
     def fetch(self, source: str | None = None) -> str:
+        """Download the archives and install them in place of the cached ones,
+        whole or not at all (``fetch_archives``), once ``_verify`` accepts them."""
+        base = normalise_source(source or self.source())
         archives = [(a["file"], bool(a.get("required", True))) for a in self.manifest["archives"]]
         try:
-            record = fetch_archives(source or self.source(), archives, self.root, self.notify)
+            record = fetch_archives(base, archives, self.root, self.notify, lambda staged: self._verify(staged, base))
         except HarnessError as error:
             if "download failed" not in str(error):
                 raise
@@ -134,6 +166,23 @@ class MovingAI(FileDataset):
         self.__dict__.pop("index", None)
         maps, scens = self._files()
         return f"movingai: {len(maps)} maps, {len(scens)} scenario files from {record['source']} into {self.root}"
+
+    def _verify(self, staged: Path, base: str) -> None:
+        """Refuse fetched archives that hold no map, or a scenario file whose
+        map they lack: installed, they would replace working data with data
+        that cannot be run."""
+        maps = {path.stem for path in staged.rglob("*.map")}
+        if not maps:
+            names = ", ".join(a["file"] for a in self.manifest["archives"])
+            raise HarnessError(f"{base}: the archives ({names}) hold no .map file; {self.root} is unchanged")
+        archives = {PurePosixPath(a["file"]).stem: a["file"] for a in self.manifest["archives"]}
+        for path in sorted(staged.rglob("*.scen")):
+            match = SCEN_NAME.match(path.name)
+            problem = _missing_map(path, match["map"], maps) if match else None
+            if problem:
+                stem, *member = path.relative_to(staged).parts
+                where = f"{base}{archives.get(stem, stem)}: {'/'.join(member)}"
+                raise HarnessError(f"{where}: {problem}; {self.root} is unchanged")
 
     def info(self) -> dict[str, Any]:
         details: dict[str, Any] = {
