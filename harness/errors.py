@@ -24,4 +24,5 @@ class ParameterError(HarnessError):
 
     def __init__(self, name: str, value: object, expected: str, shown: str | None = None) -> None:
         self.name, self.value, self.expected = name, value, expected
-        super().__init__(f"--param {name}={repr(value) if shown is None else shown}: expected {expected}")
+        plain = shown if shown is not None and shown.isprintable() else repr(value)
+        super().__init__(f"--param {name}={plain}: expected {expected}")

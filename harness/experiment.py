@@ -168,7 +168,8 @@ class _Where:
     def unknown(self, data: dict[str, Any], known: set[str], prefix: str) -> None:
         for key in data:
             if key not in known:
-                raise self.error(prefix + key, f"unknown field (known: {', '.join(sorted(known))})")
+                shown = key if key.isprintable() else repr(key)
+                raise self.error(prefix + shown, f"unknown field (known: {', '.join(sorted(known))})")
 
     def text(self, data: dict[str, Any], key: str, prefix: str, default: str) -> str:
         value = data.get(key, default)
@@ -201,7 +202,7 @@ class _Where:
             try:
                 values = parse_list(prefix + key, value)
             except HarnessError as error:
-                raise self.error(prefix + key, str(error).split(": ", 1)[1]) from None
+                raise self.error(prefix + key, str(error).removeprefix(f"{prefix}{key} {value!r}: ")) from None
         elif isinstance(value, list) and value and all(isinstance(v, int) and not isinstance(v, bool) for v in value):
             values = value
         else:
@@ -240,7 +241,15 @@ def jobs(experiment: Experiment, notify: Callable[[str], None] = lambda line: No
             if entry.max_agents is not None and instance.agents > entry.max_agents:
                 continue
             for seed in range(experiment.repetitions):
-                key = RunKey(solver_cls.name, solver_cls.version, params, instance.provenance, entry.time_limit, seed)
+                key = RunKey(
+                    solver_cls.name,
+                    solver_cls.version,
+                    params,
+                    instance.provenance,
+                    entry.time_limit,
+                    seed,
+                    experiment.memory_limit_mb,
+                )
                 result.append(
                     Job(
                         key,

@@ -26,7 +26,7 @@ def from_scen(
 ) -> Instance:
     """The n-agent instance of a scenario is its first n rows."""
     if agents < 1:
-        raise HarnessError(f"agents must be at least 1, got {agents}")
+        raise HarnessError(f"{scen_path}: agents must be at least 1, got {agents}")
     if agents > len(rows):
         raise HarnessError(f"{scen_path}: has {len(rows)} rows, cannot make an instance with {agents} agents")
     chosen = rows[:agents]

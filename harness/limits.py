@@ -29,7 +29,10 @@ MAX_SEED = 2**32 - 1
 def _number(value: object) -> float | None:
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         return None
-    return float(value)
+    try:
+        return float(value)
+    except OverflowError:  # an integer beyond any float
+        return math.inf
 
 
 def time_limit(value: object) -> float:

@@ -7,6 +7,8 @@ trailing spaces and every blocked character are accepted; anything else is a
 
 from __future__ import annotations
 
+import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -50,7 +52,11 @@ def _header_int(path: Path, lines: list[str], number: int, key: str) -> int:
 
 
 def read_map(path: str | Path, name: str | None = None) -> GridMap:
-    """Parse a ``.map`` file; ``.`` and ``G`` are free, ``@ O T S W`` blocked."""
+    """Parse a ``.map`` file; ``.`` and ``G`` are free, ``@ O T S W`` blocked.
+
+    Every row is checked against the header before the grid is allocated, so a
+    header declaring more cells than the file holds is refused, not allocated.
+    """
     path = Path(path)
     lines = _lines(path)
     while lines and not lines[-1]:
@@ -65,20 +71,27 @@ def read_map(path: str | Path, name: str | None = None) -> GridMap:
     rows = lines[4 : 4 + height]
     if len(rows) < height:
         raise HarnessError(f"{path}: has {len(rows)} map rows, the header says height {height}")
-    free = np.zeros((height, width), dtype=bool)
-    for r, row in enumerate(rows):
-        number = r + 5
-        if len(row) != width:
-            raise HarnessError(f"{path}:{number}: row has {len(row)} cells, the header says width {width}")
-        for c, char in enumerate(row):
-            if char in FREE_CHARS:
-                free[r, c] = True
-            elif char not in BLOCKED_CHARS:
-                raise HarnessError(f"{path}:{number}: unknown map character {char!r} in column {c}")
+    for number, row in enumerate(rows, start=5):
+        _check_row(path, number, row, width)
     for extra, line in enumerate(lines[4 + height :], start=5 + height):
         if line:
             raise HarnessError(f"{path}:{extra}: more map rows than the header's height {height}")
-    return GridMap(name or path.stem, free)
+    codes = np.frombuffer("".join(rows).encode("ascii"), dtype=np.uint8).reshape(height, width)
+    return GridMap(name or path.stem, np.isin(codes, _FREE_CODES))
+
+
+_MAP_CHARS = FREE_CHARS | BLOCKED_CHARS
+_FREE_CODES = np.array([ord(char) for char in sorted(FREE_CHARS)], dtype=np.uint8)
+
+
+def _check_row(path: Path, number: int, row: str, width: int) -> None:
+    """A map row has exactly ``width`` cells, each a known map character."""
+    if len(row) != width:
+        raise HarnessError(f"{path}:{number}: row has {len(row)} cells, the header says width {width}")
+    unknown = set(row) - _MAP_CHARS
+    if unknown:
+        column, char = next((c, char) for c, char in enumerate(row) if char in unknown)
+        raise HarnessError(f"{path}:{number}: unknown map character {char!r} in column {column}")
 
 
 def write_map(grid: GridMap, path: str | Path) -> None:
@@ -121,6 +134,25 @@ def read_scen(path: str | Path) -> list[ScenRow]:
     return rows
 
 
+def write_scen(rows: Sequence[ScenRow], path: str | Path) -> None:
+    """Write ``rows`` as a ``version 1`` scenario file that ``read_scen`` reads back equal
+    (but for each row's ``line``, which is where the row lands in this file)."""
+    lines = ["version 1"]
+    for row in rows:
+        if not _one_field(row.map):
+            raise ValueError(f"map name {row.map!r} cannot be written as one scenario field")
+        numbers = (row.width, row.height, row.start_x, row.start_y, row.goal_x, row.goal_y)
+        fields = (row.bucket, row.map, *numbers, repr(float(row.optimal_length)))
+        lines.append("\t".join(str(field) for field in fields))
+    Path(path).write_text("\n".join(lines) + "\n")
+
+
+def _one_field(text: str) -> bool:
+    """Whether ``text`` reads back as the same one scenario field: ASCII, not empty, no tab,
+    line end or surrounding blank."""
+    return text.isascii() and bool(text) and text == text.strip() and not set(text) & set("\t\r\n")
+
+
 def _scen_row(path: Path, number: int, line: str) -> ScenRow:
     """One row: tab-separated fields (or, failing that, whitespace-separated)."""
     fields = line.split("\t")
@@ -131,23 +163,34 @@ def _scen_row(path: Path, number: int, line: str) -> ScenRow:
     raw = dict(zip(SCEN_FIELDS, (field.strip() for field in fields)))
 
     def count(name: str) -> int:
-        try:
-            value = int(raw[name])
-        except ValueError:
-            value = -1
-        if value < 0:
-            raise HarnessError(f"{path}:{number}: field {name} = {raw[name]!r} is not a valid value")
-        return value
+        value = raw[name]
+        if not value.isdigit() or len(value) > _MAX_DIGITS:
+            raise HarnessError(f"{path}:{number}: field {name} = {value!r} is not a valid value")
+        return int(value)
 
     bucket, width, height = count("bucket"), count("width"), count("height")
     start_x, start_y, goal_x, goal_y = count("start_x"), count("start_y"), count("goal_x"), count("goal_y")
+    if not raw["map"]:
+        raise HarnessError(f"{path}:{number}: field map is empty")
+    return ScenRow(
+        bucket, raw["map"], width, height, start_x, start_y, goal_x, goal_y, _length(path, number, raw), number
+    )
+
+
+#: Longer digit strings than this are no grid coordinate (and ``int()`` refuses beyond 4300 digits).
+_MAX_DIGITS = 18
+
+
+def _length(path: Path, number: int, raw: dict[str, str]) -> float:
+    """The optimal length: a finite, non-negative number."""
+    text = raw["optimal_length"]
     try:
-        optimal_length = float(raw["optimal_length"])
+        value = float(text)
     except ValueError:
-        raise HarnessError(
-            f"{path}:{number}: field optimal_length = {raw['optimal_length']!r} is not a valid value"
-        ) from None
-    return ScenRow(bucket, raw["map"], width, height, start_x, start_y, goal_x, goal_y, optimal_length, number)
+        value = -1.0
+    if not math.isfinite(value) or value < 0:
+        raise HarnessError(f"{path}:{number}: field optimal_length = {text!r} is not a valid value")
+    return value
 
 
 def check_row(path: str | Path, row: ScenRow, grid: GridMap) -> None:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
@@ -9,27 +10,41 @@ from .errors import HarnessError
 from .interfaces import Dataset
 from .model import Instance
 
+#: Largest value a list may hold: more agents than any benchmark map has cells, more scenario files than any has.
+MAX_VALUE = 1_000_000
+#: Most values one list may expand to; every one of them becomes runs.
+MAX_VALUES = 10_000
+
+_INTEGER = re.compile(r"\s*[+-]?[0-9]{1,18}\s*", re.ASCII)
+_SHAPE = "expected a list like 10,20,30 or 10:100:10"
+
 
 def parse_list(option: str, text: str) -> list[int]:
-    """``10,20,30``, ``10:100:10`` (start:stop:step, stop included) or ``1:5``."""
+    """``10,20,30``, ``10:100:10`` (start:stop:step, stop included) or ``1:5``.
+
+    Values run from 0 to ``MAX_VALUE`` and a list holds at most ``MAX_VALUES``
+    of them; both are checked before a range is expanded.
+    """
     values: list[int] = []
     for part in text.split(","):
-        part = part.strip()
-        try:
-            if ":" in part:
-                pieces = [int(p) for p in part.split(":")]
-                if len(pieces) not in (2, 3):
-                    raise ValueError
-                start, stop, step = pieces[0], pieces[1], pieces[2] if len(pieces) == 3 else 1
-                if step <= 0 or stop < start:
-                    raise ValueError
-                values.extend(range(start, stop + 1, step))
-            else:
-                values.append(int(part))
-        except ValueError:
-            raise HarnessError(f"{option} {text!r}: expected a list like 10,20,30 or 10:100:10") from None
-    if any(v < 0 for v in values):
-        raise HarnessError(f"{option} {text!r}: values must not be negative")
+        pieces = part.split(":")
+        if len(pieces) > 3 or not all(_INTEGER.fullmatch(p) for p in pieces):
+            raise HarnessError(f"{option} {text!r}: {_SHAPE}")
+        numbers = [int(p) for p in pieces]
+        if any(n < 0 for n in numbers):
+            raise HarnessError(f"{option} {text!r}: values must not be negative")
+        if max(numbers) > MAX_VALUE:
+            raise HarnessError(f"{option} {text!r}: values must be at most {MAX_VALUE}")
+        start = numbers[0]
+        stop = numbers[1] if len(numbers) > 1 else start
+        step = numbers[2] if len(numbers) > 2 else 1
+        if step == 0:
+            raise HarnessError(f"{option} {text!r}: {_SHAPE} (a range's step must be at least 1)")
+        if stop < start:
+            raise HarnessError(f"{option} {text!r}: {_SHAPE} (a range's stop must not be below its start)")
+        if len(values) + (stop - start) // step + 1 > MAX_VALUES:
+            raise HarnessError(f"{option} {text!r}: more than {MAX_VALUES} values")
+        values.extend(range(start, stop + 1, step))
     return values
 
 

@@ -19,6 +19,8 @@ from ..validate import validate
 @click.option("--solution", required=True, type=click.Path(dir_okay=False), help="mapf-visualizer solution file.")
 def command(map_file: str, scen_file: str, agents: int, solution: str) -> None:
     """Exit 0 when the solution is valid, 1 with the violations listed when not."""
+    if agents < 1:
+        raise HarnessError(f"--agents {agents}: must be at least 1")
     grid = read_map(map_file)
     provenance = Provenance("file", grid.name, agents)
     instance = from_scen(grid, read_scen(scen_file), agents, provenance, scen_file)
