@@ -81,7 +81,8 @@ def record(
     result: RunResult,
 ) -> sqlite3.Row:
     """Meter one finished run and store it with its figures."""
-    return store.record(key, solver_cls.central, memory_limit_mb, result, measure(instance, result), figures())
+    metrics = measure(instance, result)
+    return store.record(key, solver_cls.central, memory_limit_mb, result, metrics, figures(), instance.sources)
 
 
 def run_all(
@@ -100,7 +101,9 @@ def run_all(
     preload([solver_cls.__module__])
     done: list[tuple[sqlite3.Row, bool]] = []
     for instance in instances:
-        key = RunKey(solver_cls.name, solver_cls.version, resolved, instance.provenance, time_limit, seed)
+        key = RunKey(
+            solver_cls.name, solver_cls.version, resolved, instance.provenance, time_limit, seed, memory_limit_mb
+        )
         existing = None if force else store.get(key)
         if existing is not None:
             on_event("skipped", instance, existing)

@@ -77,8 +77,10 @@ def test_tracker_export_round_trips(results: Path, movingai, rle: bool) -> None:
 def test_tracker_refuses_generated_instances_and_json_carries_paths(results: Path) -> None:
     ids = {i for i, p in stored(results).items()}
     generated = max(ids)  # the pp run on a generated instance came last
-    user_error(harness("export", str(results), "--run", str(generated), "--format", "tracker"),
-               "random-32-32-20 seed-0 n=5: the MAPF tracker takes MovingAI scenario instances, not generated ones")  # fmt: skip
+    user_error(
+        harness("export", str(results), "--run", str(generated), "--format", "tracker"),
+        "random-32-32-20 seed-0 n=5: the MAPF tracker takes MovingAI scenario instances, not generated ones",
+    )
     lines = harness("export", str(results), "--all", "--format", "json").stdout.splitlines()
     records = [json.loads(line) for line in lines]
     assert {r["id"] for r in records} == ids
@@ -90,3 +92,21 @@ def test_tracker_refuses_generated_instances_and_json_carries_paths(results: Pat
         harness("export", str(results), "--run", "999", "--format", "json"),
         f"--run 999: no run with this id in {results}",
     )
+
+
+def test_an_invalid_stored_solution_is_one_line_for_the_tracker(results: Path, tmp_path: Path) -> None:
+    import shutil
+    import sqlite3
+
+    from harness.results.store import pack_paths
+
+    copy = tmp_path / "r.db"
+    shutil.copy(results, copy)
+    first, paths = next((i, p) for i, p in stored(results).items() if p is not None)
+    jumping = [[path[0], *path[2:]] if len(path) > 2 else path for path in paths]  # a skipped cell: not a unit move
+    with sqlite3.connect(copy) as db:
+        db.execute("UPDATE runs SET status = 'invalid', solution = ? WHERE id = ?", (pack_paths(jumping), first))
+    db.close()
+    done = harness("export", str(copy), "--run", str(first), "--format", "tracker")
+    user_error(done, f"run {first} (invalid): not a unit move", prefix=True)
+    assert done.stderr.splitlines()[-1].endswith("; the tracker takes valid solutions")

@@ -2,11 +2,11 @@
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import click
 
+from ..errors import HarnessError
 from ..results.declarations import DEFAULT_PANELS
+from .output import make_folder
 
 
 @click.command("plot")
@@ -24,5 +24,12 @@ def command(results: str, out: str, metrics: str) -> None:
     from ..results.plots import plot_all
 
     panels = tuple(part.strip() for part in metrics.split(",") if part.strip())
-    for path in plot_all(read_results(results), Path(out), panels):
+    runs = read_results(results)
+    folder = make_folder(out)
+    try:
+        written = plot_all(runs, folder, panels)
+    except OSError as error:  # the folder took no new file after all (full, or made read-only meanwhile)
+        what = error.filename or "the figures"
+        raise HarnessError(f"--out {out}: cannot write {what}: {error.strerror or error}") from None
+    for path in written:
         click.echo(f"Wrote {path}", err=True)

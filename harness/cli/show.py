@@ -1,14 +1,17 @@
-"""``harness show``: an animation of one stored solution, with its alerts."""
+"""``harness show``: an animation of one stored solution, with its alerts, and
+the run's notes and solver log."""
 
 from __future__ import annotations
 
+import io
 from pathlib import Path
 
 import click
 
 from ..errors import HarnessError
 from ..results.animate import alerts, gif, svg
-from ..results.stored import open_results, select
+from ..results.stored import StoredRun, open_results, select
+from .output import check_file, write_file
 
 
 @click.command("show")
@@ -21,14 +24,28 @@ def command(results: str, run_id: int, out: str) -> None:
     if target.suffix.lower() not in (".gif", ".svg"):
         raise HarnessError(f"--out {out}: the animation is written as .gif or .svg")
     with open_results(results) as store:
+        check_file(target, keep=results)
         (run,) = select(store, run_id, False)
+    _tell(run)
     if run.paths is None:
         raise HarnessError(f"--run {run_id}: this run has no solution to show ({run.row['status']})")
     horizon = max(len(p) for p in run.paths)
     found = alerts(run.ledger, horizon)
     title = f"{run.row['solver']} {run.instance.provenance.label}"
     if target.suffix.lower() == ".svg":
-        target.write_text(svg(run.instance, run.paths, found, title))
+        write_file(target, svg(run.instance, run.paths, found, title), keep=results)
     else:
-        gif(run.instance, run.paths, found, title, target)
+        frames = io.BytesIO()
+        gif(run.instance, run.paths, found, title, frames)
+        write_file(target, frames.getvalue(), keep=results)
     click.echo(f"Wrote {target}: {horizon} timesteps, {len(found)} alerts", err=True)
+
+
+def _tell(run: StoredRun) -> None:
+    """The run's notes (how it was bounded) and the solver's log, when it has them."""
+    for note in run.notes:
+        click.echo(f"Note: {note}", err=True)
+    log = run.row["log"]
+    if log:
+        click.echo(f"Solver log of run {run.id}:", err=True)
+        click.echo(log.rstrip("\n"), err=True)

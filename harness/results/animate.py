@@ -13,6 +13,7 @@ from __future__ import annotations
 import colorsys
 from dataclasses import dataclass
 from pathlib import Path
+from typing import BinaryIO
 from xml.sax.saxutils import escape
 
 from ..errors import HarnessError
@@ -127,8 +128,10 @@ def svg(instance: Instance, paths: list[list[tuple[int, int]]], found: list[Aler
     return "\n".join(parts) + "\n"
 
 
-def gif(instance: Instance, paths: list[list[tuple[int, int]]], found: list[Alert], title: str, out: Path) -> int:
-    """Write a GIF, one frame per timestep; returns the frame count."""
+def gif(
+    instance: Instance, paths: list[list[tuple[int, int]]], found: list[Alert], title: str, out: Path | BinaryIO
+) -> int:
+    """Write a GIF, one frame per timestep, to a file or a binary stream; returns the frame count."""
     try:
         from PIL import Image, ImageDraw
     except ImportError:
@@ -189,5 +192,5 @@ def gif(instance: Instance, paths: list[list[tuple[int, int]]], found: list[Aler
         )
         pen.text((4, grid.height * size + 2), f"{title}  t={t}" + (f"  alerted: {told}" if live else ""), fill="black")
         frames.append(frame)
-    frames[0].save(out, save_all=True, append_images=frames[1:], duration=int(STEP_S * 1000), loop=0)
+    frames[0].save(out, format="GIF", save_all=True, append_images=frames[1:], duration=int(STEP_S * 1000), loop=0)
     return len(frames)

@@ -1,7 +1,7 @@
 """The mapf-visualizer plain-text solution format (Kei18).
 
 One line per timestep, ``t:(x,y),(x,y),...,`` with x = column and y = row;
-lines without ``:(`` are headers and are ignored. Every line lists every agent.
+lines without ``:(`` (blanks allowed between) are headers and are ignored. Every line lists every agent.
 """
 
 from __future__ import annotations
@@ -14,21 +14,28 @@ from ..errors import HarnessError
 from ..model import Instance, costs, position
 from ..model import Path as AgentPath
 
-_STEP = re.compile(r"^\s*(\d+)\s*:(.*)$")
-_CELL = re.compile(r"\(\s*(-?\d+)\s*,\s*(-?\d+)\s*\)\s*(?:,\s*|$)")
+# ASCII digits only, at most 18 of them: no timestep or coordinate is longer (and int() refuses beyond 4300).
+_STEP = re.compile(r"^\s*(\d{1,18})\s*:(.*)$", re.ASCII)
+_LINE_END = re.compile(r"\r\n|\r|\n")
+_HAS_CELLS = re.compile(r":\s*\(")
+_CELL = re.compile(r"\(\s*(-?\d{1,18})\s*,\s*(-?\d{1,18})\s*\)\s*(?:,\s*|$)", re.ASCII)
 
 
 def read_visualizer(path: str | Path) -> list[list[tuple[int, int]]]:
     """Paths (as ``(row, col)``) from a mapf-visualizer file."""
     path = Path(path)
     try:
-        text = path.read_text(errors="replace")
+        text = path.read_text(encoding="utf-8", errors="replace")
+    except FileNotFoundError:
+        raise HarnessError(f"{path}: no such file") from None
     except OSError as error:
         raise HarnessError(f"{path}: cannot read: {error.strerror}") from None
     columns: list[list[tuple[int, int]]] | None = None
     expected_t = 0
-    for number, line in enumerate(text.splitlines(), start=1):
-        if ":(" not in line.replace(" ", ""):
+    # Lines end at \n, \r\n or \r only (not at form feeds and the like, as str.splitlines() has it), so
+    # the line numbers in messages are an editor's.
+    for number, line in enumerate(_LINE_END.split(text), start=1):
+        if not _HAS_CELLS.search(line):
             continue
         match = _STEP.match(line)
         if not match:
@@ -82,7 +89,9 @@ def write_visualizer(instance: Instance, paths: Sequence[AgentPath], solver: str
 #: Motion letters: up is y - 1 (one row up), down y + 1, left x - 1, right x + 1.
 MOVES = {(-1, 0): "u", (1, 0): "d", (0, -1): "l", (0, 1): "r", (0, 0): "w"}
 TRACKER_FIELDS = ("map_name", "scen_type", "type_id", "agents", "solution_cost", "solution_plan")
-_RUN = re.compile(r"(\d*)([udlrw])")
+_RUN = re.compile(r"(\d{0,18})([udlrw])", re.ASCII)
+#: The most timesteps one motion string may describe; a longer one is refused before it is expanded.
+MAX_PLAN_STEPS = 1_000_000
 
 
 def tracker_plan(path: AgentPath, rle: bool = False) -> str:
@@ -118,7 +127,10 @@ def read_tracker_plan(text: str, start: tuple[int, int]) -> list[tuple[int, int]
         if match.start() != position_in_text:
             break
         position_in_text = match.end()
-        for _ in range(int(match[1] or 1)):
+        repeat = int(match[1] or 1)
+        if len(cells) - 1 + repeat > MAX_PLAN_STEPS:
+            raise HarnessError(f"motion string {text[:20]!r}...: more than {MAX_PLAN_STEPS} moves")
+        for _ in range(repeat):
             dr, dc = step[match[2]]
             r, c = cells[-1]
             cells.append((r + dr, c + dc))

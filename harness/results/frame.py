@@ -18,6 +18,9 @@ One row per run. Columns:
   statistic (``stat.NAME.KEY`` for a breakdown).
 
 ``paths=True`` adds ``paths``, each run's decoded solution (None if unsolved).
+
+A row whose stored values cannot be decoded is left out, with one line on
+stderr naming its id (``store.readable``).
 """
 
 from __future__ import annotations
@@ -31,7 +34,7 @@ from typing import Any
 import pandas as pd
 
 from .declarations import meter_figures
-from .store import unpack_paths
+from .store import readable
 
 KEY_COLUMNS = (
     *("id", "solver", "solver_version", "dataset", "map", "scen_type", "scen", "seed", "agents", "solver_seed"),
@@ -46,13 +49,14 @@ def read_results(path: str | Path, paths: bool = False) -> pd.DataFrame:
     from .stored import open_results
 
     with open_results(str(path)) as store:
-        return frame(store.runs(), paths=paths)
+        return frame(store.runs(), paths=paths, source=str(path))
 
 
-def frame(rows: Iterable[sqlite3.Row], paths: bool = False) -> pd.DataFrame:
-    """Stored rows as the results frame."""
+def frame(rows: Iterable[sqlite3.Row], paths: bool = False, source: str = "results") -> pd.DataFrame:
+    """Stored rows as the results frame (``source`` names them in the line about a corrupt one)."""
     prefixes = {figure.name: figure.column_prefix for figure in meter_figures() if figure.breakdown}
-    records = [_flatten(row, prefixes, paths) for row in rows]
+    columns = ("params", "stats", "metrics", "violations", *(("solution",) if paths else ()))
+    records = [_flatten(row, values, prefixes) for row, values in readable(rows, columns, source)]
     table = pd.DataFrame.from_records(records) if records else pd.DataFrame(columns=[*KEY_COLUMNS, "solved"])
     _zero_absent_breakdowns(table, records, list(prefixes.values()))
     for column in NULLABLE_INTEGERS:
@@ -65,21 +69,21 @@ def frame(rows: Iterable[sqlite3.Row], paths: bool = False) -> pd.DataFrame:
     return table
 
 
-def _flatten(row: sqlite3.Row, prefixes: dict[str, str], with_paths: bool) -> dict[str, Any]:
+def _flatten(row: sqlite3.Row, values: dict[str, Any], prefixes: dict[str, str]) -> dict[str, Any]:
     record: dict[str, Any] = {name: row[name] for name in KEY_COLUMNS}
     record["central"] = bool(record["central"])
     record["solved"] = record["status"] == "solved"
-    record["violations"] = json.loads(row["violations"]) if row["violations"] else []
-    for name, value in json.loads(row["metrics"] or "{}").items():
+    record["violations"] = values["violations"]
+    for name, value in values["metrics"].items():
         record.update(_spread_out(prefixes.get(name, name), value))
-    params = json.loads(row["params"])
+    params = values["params"]
     record["_params"] = json.dumps(params, sort_keys=True)
     for name, value in params.items():
         record[f"param.{name}"] = value
-    for name, value in json.loads(row["stats"] or "{}").items():
+    for name, value in values["stats"].items():
         record.update(_spread_out(f"stat.{name}", value))
-    if with_paths:
-        record["paths"] = unpack_paths(row["solution"])
+    if "solution" in values:
+        record["paths"] = values["solution"]
     return record
 
 

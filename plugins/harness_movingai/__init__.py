@@ -103,14 +103,14 @@ class FileDataset(Dataset):
         return replace(instance, sources=(self._source(self.index[0][map_name]), self._source(path)))
 
     @cached_property
-    def _digests(self) -> dict[tuple[Path, int, int], str]:
+    def _digests(self) -> dict[tuple[Path, int, int, int], str]:
         return {}
 
     def _source(self, path: Path) -> tuple[str, str]:
         """The file's name in the dataset and its sha256, stored with each run
         (hashed once per file and version: a sweep reads a file for many runs)."""
         stat = path.stat()
-        key = (path, stat.st_mtime_ns, stat.st_size)
+        key = (path, stat.st_ino, stat.st_mtime_ns, stat.st_size)  # a refetch swaps in new files
         if key not in self._digests:
             self._digests[key] = sha256(path)
         return path.relative_to(self.root).as_posix(), self._digests[key]
