@@ -192,3 +192,14 @@ def test_a_data_cache_that_is_a_file(movingai, work: Path, monkeypatch: pytest.M
     assert "notes.txt" in refused(work, run)
     show = ["show", str(work / "m.db"), "--run", "1", "--out", str(work / "a.svg")]
     assert "notes.txt" in refused(work, show)
+
+
+@pytest.mark.parametrize("command", ["run", "sweep"])
+def test_a_bad_results_file_fails_before_any_download(data_dir: Path, tmp_path: Path, command: str) -> None:
+    (tmp_path / "notes.txt").write_text("not a folder")
+    out = str(tmp_path / "notes.txt" / "r.db")
+    experiment = tmp_path / "e.toml"
+    experiment.write_text('[[instances]]\nmap = "empty-16-16"\nagents = [2]\n[[solvers]]\nsolver = "pp"\ntime_limit = 5\n')
+    args = ["run", "--solver", "pp", "--agents", "2", "--out", out] if command == "run" else ["sweep", str(experiment), "--out", out]
+    user_error(harness(*args), f"{out}: {tmp_path / 'notes.txt'} is a file, not a folder")
+    assert not data_dir.exists()  # the movingai dataset was not fetched for a run that could not be stored

@@ -16,7 +16,7 @@ from ..errors import HarnessError
 from ..interfaces import parse_texts
 from ..limits import checked
 from ..model import Instance
-from ..results.store import ResultStore
+from ..results.store import ResultStore, check_writable
 from ..results.summary import run_json
 from ..runner import limit_threads
 from ..selection import Selection, parse_list
@@ -93,6 +93,7 @@ def command(
     )
     given = parse_texts(solver_cls.parameters, _params(param_pairs))
     params = solver_cls(**given).params  # a bad parameter fails before anything is written
+    check_writable(out)
     chosen = instances_of(source, selection, lambda line: click.echo(line, err=True))
     err = Console(stderr=True)
     with ResultStore(out) as store:

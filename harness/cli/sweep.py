@@ -16,7 +16,7 @@ from .. import limits
 from ..errors import HarnessError
 from ..experiment import Job, jobs, load
 from ..limits import checked
-from ..results.store import ResultStore
+from ..results.store import ResultStore, check_writable
 from ..runner import limit_threads
 from ..sweep import Backend, DaskBackend, LocalBackend, Progress, run_sweep
 
@@ -43,8 +43,9 @@ def command(experiment: str, workers: int | None, dask_address: str | None, out:
     if dask_address is not None and (address is None or int(address["port"] or 0) > 65535):
         raise HarnessError(f"--dask {dask_address!r}: expected 'local' or a scheduler address like tcp://host:8786")
     count = workers or os.cpu_count() or 1
-    planned = jobs(spec, lambda line: click.echo(line, err=True))
     path = out or f"results/{spec.name}.db"
+    check_writable(path)
+    planned = jobs(spec, lambda line: click.echo(line, err=True))
     with ResultStore(path) as store:
         backend: Backend = DaskBackend(dask_address, count) if dask_address else LocalBackend(count)
         display = _Display(Console(stderr=True))

@@ -339,6 +339,35 @@ def _check_target(path: Path) -> None:
         raise HarnessError(f"{path}: cannot make the folder {shown}: {_reason(error)}") from None
 
 
+def check_writable(path: str | Path) -> None:
+    """Refuse, in one line and without making or changing anything, a results
+    file that opening it for writing would refuse (a folder or device, a file
+    where a folder of its path should be, a name too long, a folder that takes
+    no new file, a file that is not a harness store). Commands call it before
+    they download data or select instances, so a bad ``--out`` fails first."""
+    path = Path(path)
+    kind = path_kind(path, path)
+    if kind == "folder":
+        raise HarnessError(f"--out {path}: is a directory; give a results file such as results/harness.db")
+    if kind == "other":
+        raise HarnessError(f"{path}: not a regular file; give a results file such as results/harness.db")
+    if kind == "file":
+        ResultStore(path, readonly=True).close()  # its format
+    blocking = file_in_the_way(path.parent, path)
+    if blocking is not None:
+        raise HarnessError(f"{path}: {blocking} is a file, not a folder")
+    existing = next(p for p in (path.parent, *path.parent.parents) if path_kind(p, path) == "folder")
+    longest = os.pathconf(existing, "PC_NAME_MAX")
+    for part in path.relative_to(existing).parts if kind == "missing" else ():
+        if len(os.fsencode(part)) > longest:
+            raise HarnessError(f"{path}: cannot create the results file: {os.strerror(errno.ENAMETOOLONG)}")
+    try:
+        with tempfile.TemporaryFile(dir=existing):
+            pass
+    except OSError as error:
+        raise HarnessError(f"{path}: cannot write here: {existing}: {_reason(error)}") from None
+
+
 def _create(path: Path) -> bool:
     """Make the file if it is not there (whether this call made it); the
     operating system's reason, in one line, when it cannot be made."""
