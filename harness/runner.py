@@ -1,27 +1,42 @@
 """One isolated, bounded run: a solver on an instance, in a child process.
 
-The solver gets a cooperative deadline; the harness also kills the child a
-little after it (``kill_after``) and caps its address space, so a solver that
-hangs, crashes or allocates without bound is recorded and the harness goes on.
-Every returned solution is checked by the independent validator here, in the
-parent, before anything is recorded.
+The child is the leader of a session of its own and the subreaper of every
+process the solver starts, so the run's whole process tree can be found and
+killed: by the harness at the deadline (``kill_after``), and by the child
+itself before it reports, at the end of every run. Its address space is capped
+(never above a hard limit already in force; the run's ``notes`` then say so),
+and what it and its processes write to stdout and stderr becomes the run's
+``log``, never the harness's own output. The child checks the solver's output
+against the interface (a declared status, paths of integer cells) before
+reporting it, and every returned solution is judged by the independent
+validator here, in the parent: a solver that hangs, crashes, allocates without
+bound, starts processes or returns junk is recorded and the harness goes on.
 """
 
 from __future__ import annotations
 
+import ctypes
 import multiprocessing
+import multiprocessing.connection
+import multiprocessing.forkserver
+import multiprocessing.reduction
+import operator
 import os
 import resource
 import signal
 import sys
+import threading
 import time
 import traceback
+from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
-from typing import Any
+from typing import Any, cast, get_args
+
+import numpy as np
 
 from . import __version__
 from .errors import HarnessError
-from .interfaces import SolveContext, Solver
+from .interfaces import SolveContext, Solver, SolverOutput, Status
 from .ledger import InformationLedger
 from .model import Instance, costs
 from .validate import validate
@@ -67,6 +82,11 @@ class RunResult:
     ledger: InformationLedger | None = None
     peak_memory_mb: float | None = None
     harness_version: str = __version__
+    #: What the solver wrote to stdout and stderr (the tail), kept with the run.
+    log: str = ""
+    #: Facts about how the run was bounded, for its record (a memory cap
+    #: lowered to a hard limit already in force).
+    notes: tuple[str, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -102,29 +122,236 @@ class _Refused:
     peak_memory_mb: float = 0.0
 
 
+_Report = _Returned | _Failed | _Refused
+
+#: Statuses a solver may return (``interfaces.Status``); the others are the harness's verdicts.
+DECLARED = get_args(Status)
+#: How much of a run's output its log keeps: the last 64 KiB.
+LOG_BYTES = 64 * 1024
+_MB = 1024 * 1024
+
+
+class RunStopped(Exception):
+    """A run killed before its end because its caller stopped it (an interrupted sweep)."""
+
+
 def kill_after(time_limit: float) -> float:
     """Seconds after start at which the harness kills a solver that ignores its deadline."""
     return time_limit * 1.1 + 1.0
 
 
+def memory_cap(memory_limit_mb: int | None) -> tuple[int | None, tuple[str, ...]]:
+    """The address-space cap, in bytes, a run gets for ``memory_limit_mb`` and the
+    note that records it when a lower hard limit already in force (``ulimit -v``,
+    a cluster's) lowers it: a child cannot raise its hard limit, only meet it."""
+    if not memory_limit_mb:
+        return None, ()
+    requested = memory_limit_mb * _MB
+    hard = resource.getrlimit(resource.RLIMIT_AS)[1]
+    if hard == resource.RLIM_INFINITY or hard >= requested:
+        return requested, ()
+    return hard, (f"memory cap {memory_limit_mb} MB lowered to the hard limit {hard / _MB:g} MB already in force",)
+
+
+# --- the process tree ----------------------------------------------------------------------------
+
+_PR_SET_PDEATHSIG = 1
+_PR_SET_CHILD_SUBREAPER = 36
+_libc = ctypes.CDLL(None, use_errno=True) if sys.platform == "linux" else None
+
+
+def _contain() -> None:
+    """Make this child a session leader (its process group is killed whole), the
+    subreaper of its descendants (an orphan of a process the solver started stays
+    findable under it) and mortal with its parent, the fork server. The fork
+    server lives while any process holds the fd it hands each child (so that
+    children may start processes of their own through it); closed here, it ends
+    with the harness process, and this child with it."""
+    os.setsid()
+    server = multiprocessing.forkserver._forkserver
+    alive = getattr(server, "_forkserver_alive_fd", None)
+    if alive is not None:
+        os.close(alive)
+        server._forkserver_alive_fd = None  # type: ignore[attr-defined]
+    if _libc is not None:
+        _libc.prctl(_PR_SET_CHILD_SUBREAPER, 1, 0, 0, 0)
+        _libc.prctl(_PR_SET_PDEATHSIG, signal.SIGKILL, 0, 0, 0)
+
+
+def _proc_stat(pid: int | str) -> list[bytes] | None:
+    """The fields of ``/proc/PID/stat`` after the command name (state, ppid, pgrp, ...)."""
+    try:
+        with open(f"/proc/{pid}/stat", "rb") as stat:
+            text = stat.read()
+    except OSError:
+        return None
+    return text[text.rfind(b")") + 2 :].split()
+
+
+def _parents() -> dict[int, int]:
+    """Every process's parent, read from ``/proc``."""
+    table = {}
+    for name in os.listdir("/proc") if os.path.isdir("/proc") else ():
+        fields = _proc_stat(name) if name.isdigit() else None
+        if fields is not None:
+            table[int(name)] = int(fields[1])
+    return table
+
+
+def _stop_descendants(root: int) -> list[int]:
+    """Stop (SIGSTOP) every descendant of ``root`` and list them. Each is stopped
+    before its children are looked for, and the table is read again until a pass
+    finds none new, so none escapes by forking meanwhile."""
+    found: list[int] = []
+    while True:
+        children: dict[int, list[int]] = {}
+        for pid, parent in _parents().items():
+            children.setdefault(parent, []).append(pid)
+        known, queue, new = {root, *found}, [root, *found], []
+        while queue:
+            for pid in children.get(queue.pop(), ()):
+                if pid not in known:
+                    _signal(pid, signal.SIGSTOP)
+                    known.add(pid)
+                    queue.append(pid)
+                    new.append(pid)
+        if not new:
+            return found
+        found.extend(new)
+
+
+def _signal(pid: int, signum: int) -> None:
+    try:
+        os.kill(pid, signum)
+    except OSError:
+        pass  # gone already (or not ours to signal)
+
+
+def _kill_group(pgid: int) -> None:
+    try:
+        os.killpg(pgid, signal.SIGKILL)
+    except OSError:
+        pass  # no process left in it
+
+
+def _kill_tree(pid: int) -> list[int]:
+    """Stop the run's child, then each of its descendants, then kill them all and
+    the child's process group; the descendants killed."""
+    _signal(pid, signal.SIGSTOP)
+    descendants = _stop_descendants(pid)
+    for each in (pid, *descendants):
+        _signal(each, signal.SIGKILL)
+    _kill_group(pid)
+    return descendants
+
+
+def _alive(pid: int) -> bool:
+    fields = _proc_stat(pid)
+    return fields is not None and fields[0] not in (b"Z", b"X")
+
+
+def _wait_gone(pids: list[int], timeout: float = 2.0) -> None:
+    """Wait (a bounded time) until the killed ``pids`` are dead, zombies included."""
+    give_up = time.monotonic() + timeout
+    while pids and time.monotonic() < give_up:
+        pids = [pid for pid in pids if _alive(pid)]
+        if pids:
+            time.sleep(0.002)
+
+
+def _has_children() -> bool:
+    """Whether this process has a child (reaping any that already exited)."""
+    while True:
+        try:
+            pid, _ = os.waitpid(-1, os.WNOHANG)
+        except ChildProcessError:
+            return False
+        if pid == 0:
+            return True
+
+
+def _end_descendants(timeout: float = 2.0) -> None:
+    """In the child, after the solver: kill every process it started and reap them
+    (as their subreaper the child inherits each orphan, so every one is a descendant)."""
+    if not _has_children():
+        return
+    for pid in _stop_descendants(os.getpid()):
+        _signal(pid, signal.SIGKILL)
+    give_up = time.monotonic() + timeout
+    while _has_children() and time.monotonic() < give_up:
+        time.sleep(0.001)
+
+
+# --- the child -----------------------------------------------------------------------------------
+
+
+def _capture_output(log: Any) -> None:
+    """Point fds 1 and 2 (inherited by every process the solver starts) at the
+    run's log pipe, and line-buffer Python's streams so a killed run's lines are there."""
+    for stream in (sys.stdout, sys.stderr):
+        if stream is not None:
+            stream.flush()
+    os.dup2(log.fileno(), 1)
+    os.dup2(log.fileno(), 2)
+    log.close()
+    for stream in (sys.stdout, sys.stderr):
+        reconfigure = getattr(stream, "reconfigure", None)
+        if reconfigure is not None:
+            reconfigure(line_buffering=True)
+
+
+def _cap_memory(cap: int) -> None:
+    """Cap the address space at ``cap`` bytes, never above the hard limit in force here."""
+    hard = resource.getrlimit(resource.RLIMIT_AS)[1]
+    if hard != resource.RLIM_INFINITY:
+        cap = min(cap, hard)
+    resource.setrlimit(resource.RLIMIT_AS, (cap, cap))
+
+
 def _child(
     conn: Any,
+    log: Any,
     solver_cls: type[Solver],
     params: dict[str, Any],
     instance: Instance,
     time_limit: float,
-    memory_limit_mb: int | None,
+    memory_cap_bytes: int | None,
     seed: int,
 ) -> None:
-    if memory_limit_mb:
-        limit = memory_limit_mb * 1024 * 1024
-        resource.setrlimit(resource.RLIMIT_AS, (limit, limit))
-    report = _solve(solver_cls, params, instance, time_limit, memory_limit_mb, seed)
+    """The run: contained, solved, cleaned up, reported; then the child ends its
+    process group with itself in it (whatever is left in it dies)."""
+    _contain()
+    _capture_output(log)
+    me = os.getpid()
+    if memory_cap_bytes:
+        _cap_memory(memory_cap_bytes)
+    report = _solve(solver_cls, params, instance, time_limit, memory_cap_bytes, seed)
+    if os.getpid() != me:  # a copy the solver forked returned from ``solve``: only the run reports
+        os._exit(0)
+    _end_descendants()
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    _send(conn, replace(report, peak_memory_mb=peak))
+    for stream in (sys.stdout, sys.stderr):
+        if stream is not None:
+            stream.flush()
+    if os.getpgid(0) == me:
+        os.killpg(me, signal.SIGKILL)
+    os._exit(0)
+
+
+def _send(conn: Any, report: _Report) -> None:
+    """Send ``report``, or, if it cannot be pickled, a failure that says why."""
     try:
-        conn.send(replace(report, peak_memory_mb=peak))
+        data = multiprocessing.reduction.ForkingPickler.dumps(report)
     except MemoryError:
-        conn.send(_Failed("out-of-memory", "MemoryError while reporting", report.runtime_s, peak))
+        data = multiprocessing.reduction.ForkingPickler.dumps(
+            _Failed("out-of-memory", "MemoryError while reporting", report.runtime_s, report.peak_memory_mb)
+        )
+    except Exception as error:  # the solver's output (its stats) holds something that cannot be sent
+        text = f"the solver's report cannot be sent: {type(error).__name__}: {error}"[:500]
+        failure = _Failed("error", text, report.runtime_s, report.peak_memory_mb)
+        data = multiprocessing.reduction.ForkingPickler.dumps(failure)
+    conn.send_bytes(data)
     conn.close()
 
 
@@ -133,9 +360,9 @@ def _solve(
     params: dict[str, Any],
     instance: Instance,
     time_limit: float,
-    memory_limit_mb: int | None,
+    memory_cap_bytes: int | None,
     seed: int,
-) -> _Returned | _Failed | _Refused:
+) -> _Report:
     """Build the solver and run it, in the child; whatever it raises becomes a report."""
     ledger = InformationLedger(instance.agents)
     started = time.perf_counter()
@@ -144,17 +371,105 @@ def _solve(
         context = SolveContext(time.monotonic() + time_limit, time_limit, seed, ledger)
         output = solver.solve(instance, context)
         runtime = time.perf_counter() - started
-        return _Returned(output.status, output.paths, output.message, context.stats, ledger.to_arrays(), runtime)
+        return _returned(output, context, runtime)
     except MemoryError:
-        return _Failed(
-            "out-of-memory", f"MemoryError above the {memory_limit_mb} MB cap", time.perf_counter() - started
-        )
+        cap = f"{(memory_cap_bytes or 0) / _MB:g}"
+        return _Failed("out-of-memory", f"MemoryError above the {cap} MB cap", time.perf_counter() - started)
     except HarnessError as error:
         return _Refused(str(error), time.perf_counter() - started)
     except BaseException as error:  # the solver's bug, reported not raised
         lines = traceback.format_exception(error)
         text = f"{type(error).__name__}: {error}\n" + "".join(lines[-6:])
         return _Failed("error", text, time.perf_counter() - started)
+
+
+# --- what a solver returned, checked in the child ------------------------------------------------
+
+
+class _Malformed(Exception):
+    """A solver's output that breaks the interface: the run's status and why."""
+
+    def __init__(self, status: str, problem: str) -> None:
+        super().__init__(problem)
+        self.status = status
+
+
+def _returned(output: object, context: SolveContext, runtime: float) -> _Returned | _Failed:
+    """The report of a solver that returned: its output in plain types, or the
+    first way it breaks the interface (an ``error``; malformed paths of a
+    ``solved`` claim are ``invalid``)."""
+    try:
+        status, paths = _checked(output)
+        if not isinstance(context.stats, dict) or not all(isinstance(key, str) for key in context.stats):
+            raise _Malformed("error", f"context.stats must be a dict with string keys, got {_show(context.stats)}")
+    except _Malformed as problem:
+        if problem.status == "error":
+            return _Failed("error", f"solver output rejected: {problem}", runtime)
+        status, paths, note = problem.status, None, f"solver returned malformed paths: {problem}"
+    else:
+        assert isinstance(output, SolverOutput)
+        note = str(output.message)
+    return _Returned(status, paths, note, context.stats, context.ledger.to_arrays(), runtime)
+
+
+def _checked(output: object) -> tuple[str, list[list[tuple[int, int]]] | None]:
+    """``output``'s status and, for ``solved``, its paths as lists of int pairs."""
+    if not isinstance(output, SolverOutput):
+        raise _Malformed("error", f"solve returned {_show(output)}, not a SolverOutput")
+    status = output.status
+    if not isinstance(status, str) or status not in DECLARED:
+        raise _Malformed("error", f"unknown status {_show(status)} (declared: {', '.join(DECLARED)})")
+    if status != "solved" or output.paths is None:
+        return status, None
+    return status, _cells(output.paths)
+
+
+def _cells(paths: object) -> list[list[tuple[int, int]]]:
+    """``paths`` as lists of ``(row, col)`` int pairs (numpy integers converted);
+    anything else (floats, strings, bools, None, other shapes) is malformed."""
+    if not _is_sequence(paths):
+        raise _Malformed("invalid", f"paths must be a list of paths, got {_show(paths)}")
+    clean = []
+    for agent, path in enumerate(cast(Sequence[Any], paths)):
+        if not _is_sequence(path):
+            raise _Malformed("invalid", f"agent {agent}'s path must be a list of cells, got {_show(path)}")
+        cells = []
+        for t, cell in enumerate(cast(Sequence[Any], path)):
+            pair = _pair(cell)
+            if pair is None:
+                raise _Malformed(
+                    "invalid", f"agent {agent} at t={t}: {_show(cell)} is not a (row, col) pair of integers"
+                )
+            cells.append(pair)
+        clean.append(cells)
+    return clean
+
+
+def _is_sequence(value: object) -> bool:
+    if isinstance(value, np.ndarray):
+        return value.ndim >= 1
+    return isinstance(value, Sequence) and not isinstance(value, (str, bytes, bytearray))
+
+
+def _pair(cell: Any) -> tuple[int, int] | None:
+    if not _is_sequence(cell) or len(cell) != 2:
+        return None
+    row, col = _integer(cell[0]), _integer(cell[1])
+    return None if row is None or col is None else (row, col)
+
+
+def _integer(value: Any) -> int | None:
+    if isinstance(value, bool):
+        return None
+    try:
+        return operator.index(value)  # anything with __index__: int, numpy integers
+    except Exception:
+        return None
+
+
+def _show(value: object) -> str:
+    text = repr(value)
+    return text if len(text) <= 60 else text[:57] + "..."
 
 
 def check_importable(solver_cls: type[Solver]) -> None:
@@ -186,41 +501,185 @@ def run_isolated(
     time_limit: float,
     memory_limit_mb: int | None = 4096,
     seed: int = 0,
+    stop: threading.Event | None = None,
 ) -> RunResult:
-    """Run ``solver_cls`` on ``instance`` in a child process and judge the outcome."""
+    """Run ``solver_cls`` on ``instance`` in a child process and judge the outcome.
+    Setting ``stop`` (from another thread) kills the run and raises ``RunStopped``."""
     check_importable(solver_cls)
+    cap, notes = memory_cap(memory_limit_mb)
     receiver, sender = _context.Pipe(duplex=False)
+    log_reader, log_writer = _context.Pipe(duplex=False)
     process = _context.Process(
-        target=_child, args=(sender, solver_cls, params, instance, time_limit, memory_limit_mb, seed), daemon=True
+        target=_child,
+        args=(sender, log_writer, solver_cls, params, instance, time_limit, cap, seed),
+        daemon=True,
     )
+    log = _Tail()
     wall_start = time.perf_counter()
-    process.start()
-    sender.close()
-    report: _Returned | _Failed | _Refused | None = None
-    budget = kill_after(time_limit)
     try:
-        timed_out = not receiver.poll(budget)
-        if not timed_out:
-            try:
-                report = receiver.recv()
-            except (EOFError, OSError):
-                report = None  # the child died without a word: its exit code says how
+        _start(process)
     finally:
-        if report is None and process.is_alive():
-            process.kill()
-        process.join(5)
-        if process.is_alive():
-            process.kill()
-            process.join()
+        sender.close()
+        log_writer.close()
+    report: _Report | None = None
+    budget = kill_after(time_limit)
+    timed_out = False
+    try:
+        report, timed_out = _await(process, receiver, log_reader, log, budget, stop)
+    finally:
+        _finish(process, report is not None)
+        log.drain(log_reader)
         receiver.close()
+        log_reader.close()
     wall = time.perf_counter() - wall_start
-    if report is None:
-        return _silent_end(process.exitcode, timed_out, budget, wall)
     if isinstance(report, _Refused):
         raise HarnessError(f"solver {solver_cls.name}: {report.message}")
+    result = _outcome(instance, report, time_limit, process.exitcode, timed_out, budget, wall)
+    result.log, result.notes = log.text(), notes
+    return result
+
+
+_start_lock = threading.Lock()
+
+
+def _start(process: multiprocessing.process.BaseProcess) -> None:
+    """Start the run's child, also from a daemonic process (a Dask worker).
+
+    multiprocessing refuses children to a daemonic process because it may be
+    terminated without cleaning up after them; a run's child needs none of
+    that: it is killed with its whole process group at the deadline and at the
+    end of its run, and dies with its parent, the fork server, which ends with
+    this process. So the flag the refusal reads is cleared while the child
+    starts (under a lock: threads of one worker start runs concurrently).
+    """
+    config = multiprocessing.current_process()._config  # type: ignore[attr-defined]
+    if not config.get("daemon"):
+        process.start()
+        return
+    with _start_lock:
+        config["daemon"] = False
+        try:
+            process.start()
+        finally:
+            config["daemon"] = True
+
+
+def _await(
+    process: Any, receiver: Any, log_reader: Any, log: _Tail, budget: float, stop: threading.Event | None
+) -> tuple[_Report | None, bool]:
+    """The child's report (None if it ended without one) and whether the budget ran
+    out first; what it writes meanwhile goes to ``log``. ``stop`` is looked at every 0.1 s."""
+    deadline = time.monotonic() + budget
+    waiting = [receiver, log_reader, process.sentinel]
+    while (left := deadline - time.monotonic()) > 0:
+        ready = multiprocessing.connection.wait(waiting, left if stop is None else min(left, 0.1))
+        if log_reader in ready and not log.read(log_reader):
+            waiting.remove(log_reader)  # every writer closed it
+        if receiver in ready or (process.sentinel in ready and receiver.poll(0)):
+            return _receive(receiver, deadline - budget), False
+        if process.sentinel in ready:
+            return None, False
+        if stop is not None and stop.is_set():
+            raise RunStopped("the run was stopped before it ended")
+    return None, True
+
+
+def _receive(receiver: Any, started: float) -> _Report | None:
+    """The report in ``receiver``; ``started`` (monotonic) times one that cannot be read."""
+    try:
+        report: _Report = receiver.recv()
+    except (EOFError, OSError):
+        return None  # the child died without a word: its exit code says how
+    except Exception as error:  # sent, but it cannot be read back here
+        text = f"the solver's report cannot be read: {type(error).__name__}: {error}"[:500]
+        return _Failed("error", text, time.monotonic() - started)
+    return report
+
+
+def _finish(process: Any, reported: bool) -> None:
+    """Leave nothing of the run running. A child that reported has killed what
+    its solver started and then its own group; one that did not is stopped and
+    killed with its descendants and group, or, if it ended on its own, its
+    group is killed (what left its session with it gone cannot be found)."""
+    killed = False
+    if not reported and process.is_alive():
+        _wait_gone(_kill_tree(process.pid))
+        killed = True
+    process.join(5)
+    if process.is_alive():  # reported, then stuck
+        _wait_gone(_kill_tree(process.pid))
+        process.join()
+    elif not reported and not killed:
+        _kill_group(process.pid)
+
+
+class _Tail:
+    """The last ``LOG_BYTES`` a run wrote, and how many came before them."""
+
+    def __init__(self) -> None:
+        self.kept = bytearray()
+        self.dropped = 0
+
+    def read(self, conn: Any) -> bool:
+        """Read what is there; False at the end (or on an error)."""
+        try:
+            data = os.read(conn.fileno(), 1 << 16)
+        except BlockingIOError:
+            return True
+        except OSError:
+            return False
+        self.kept += data
+        if len(self.kept) > 2 * LOG_BYTES:
+            excess = len(self.kept) - LOG_BYTES
+            del self.kept[:excess]
+            self.dropped += excess
+        return bool(data)
+
+    def drain(self, conn: Any) -> None:
+        """Read what is left without waiting (a process that escaped may hold the pipe open)."""
+        try:
+            os.set_blocking(conn.fileno(), False)
+        except OSError:
+            return
+        while True:
+            try:
+                data = os.read(conn.fileno(), 1 << 16)
+            except OSError:
+                return
+            if not data:
+                return
+            self.kept += data
+            if len(self.kept) > 2 * LOG_BYTES:
+                excess = len(self.kept) - LOG_BYTES
+                del self.kept[:excess]
+                self.dropped += excess
+
+    def text(self) -> str:
+        excess = max(0, len(self.kept) - LOG_BYTES)
+        dropped = self.dropped + excess
+        tail = bytes(self.kept[excess:]).decode("utf-8", errors="replace")
+        return f"[{dropped} earlier bytes not kept]\n{tail}" if dropped else tail
+
+
+def _outcome(
+    instance: Instance,
+    report: _Returned | _Failed | None,
+    time_limit: float,
+    code: int | None,
+    timed_out: bool,
+    budget: float,
+    wall: float,
+) -> RunResult:
+    """The run's result from what the child reported (or did not)."""
+    if report is None:
+        return _silent_end(code, timed_out, budget, wall)
     if isinstance(report, _Failed):
         return RunResult(report.status, report.runtime_s, error=report.error, peak_memory_mb=report.peak_memory_mb)
-    return _judge(instance, report, time_limit)
+    try:
+        return _judge(instance, report, time_limit)
+    except Exception as error:  # a bug on this side must not end the sweep: the run says what happened
+        text = f"the harness could not judge the solver's output: {type(error).__name__}: {error}"
+        return RunResult("error", report.runtime_s, error=text[:500], peak_memory_mb=report.peak_memory_mb)
 
 
 def _silent_end(code: int | None, timed_out: bool, budget: float, wall: float) -> RunResult:

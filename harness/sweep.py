@@ -11,7 +11,7 @@ it instead of storing a failure that is not the solver's.
 from __future__ import annotations
 
 import concurrent.futures
-import multiprocessing
+import threading
 import time
 from abc import ABC, abstractmethod
 from collections.abc import Callable, Iterable
@@ -25,15 +25,13 @@ from .results.store import ResultStore
 from .runner import RunResult, limit_threads, preload, run_isolated
 
 
-def execute(job: Job) -> RunResult:
-    """What a worker does with one job. Module-level, so that Dask can ship it."""
-    if multiprocessing.current_process().daemon:
-        raise RuntimeError(
-            "this worker process is daemonic and may not start the run's child process: "
-            "start Dask workers with DASK_DISTRIBUTED__WORKER__DAEMON=False"
-        )
+def execute(job: Job, stop: threading.Event | None = None) -> RunResult:
+    """What a worker does with one job. Module-level, so that Dask can ship it;
+    any worker will do, daemonic ones (``dask worker``, dask-jobqueue's) too.
+    Setting ``stop`` kills the run (``RunStopped``)."""
     limit_threads()
-    return run_isolated(job.solver_cls, job.params, job.instance, job.time_limit, job.memory_limit_mb, job.seed)
+    job_args = (job.solver_cls, job.params, job.instance, job.time_limit, job.memory_limit_mb, job.seed)
+    return run_isolated(*job_args, stop=stop)
 
 
 class Backend(ABC):
@@ -53,20 +51,25 @@ class Backend(ABC):
 
 
 class LocalBackend(Backend):
-    """Threads that each wait on one isolated child process: the children use the cores."""
+    """Threads that each wait on one isolated child process: the children use the
+    cores. Closing it kills the runs still in flight (an interrupted sweep ends
+    at once: each run's child is in a session of its own, out of reach of the
+    terminal's Ctrl-C)."""
 
     def __init__(self, workers: int) -> None:
         self.slots = workers
         self.pool = concurrent.futures.ThreadPoolExecutor(workers, thread_name_prefix="harness-run")
+        self.stop = threading.Event()
 
     def submit(self, job: Job) -> Any:
-        return self.pool.submit(execute, job)
+        return self.pool.submit(execute, job, self.stop)
 
     def wait(self, pending: set[Any]) -> tuple[set[Any], set[Any]]:
         done, rest = concurrent.futures.wait(pending, return_when=concurrent.futures.FIRST_COMPLETED)
         return set(done), set(rest)
 
     def close(self) -> None:
+        self.stop.set()
         self.pool.shutdown(wait=False, cancel_futures=True)
 
 
@@ -76,13 +79,10 @@ class DaskBackend(Backend):
 
     def __init__(self, address: str, workers: int) -> None:
         try:
-            import dask
             from distributed import Client, LocalCluster
         except ImportError:
             raise HarnessError("--dask needs the dask extra: pip install 'mapf-harness[dask]'") from None
         self.cluster = None
-        # Each run is a child process of its worker; daemonic workers may not have children.
-        dask.config.set({"distributed.worker.daemon": False})
         if address == "local":
             self.cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None)
             self.client = Client(self.cluster)

@@ -123,7 +123,6 @@ def test_a_script_file_runs_its_solver(tmp_path: Path) -> None:
 def test_parent_only_packages_stay_out_of_solver_processes(lab: Dataset) -> None:
     import networkx  # noqa: F401  # the parent has them, as after building generated instances
     import pandas  # noqa: F401
-
     from misbehaving import Snoop
 
     from harness.runner import preload

@@ -46,8 +46,10 @@ def write(tmp_path: Path, text: str, name: str = "exp.toml") -> Path:
 
 def rows(db: Path) -> list[tuple]:  # type: ignore[type-arg]
     with sqlite3.connect(db) as conn:
-        return conn.execute("SELECT solver, params, map, scen, seed, agents, solver_seed, status, makespan, sum_of_costs, "
-                            "information_units FROM runs ORDER BY solver, map, scen, seed, agents").fetchall()  # fmt: skip
+        return conn.execute(
+            "SELECT solver, params, map, scen, seed, agents, solver_seed, status, makespan, sum_of_costs, "
+            "information_units FROM runs ORDER BY solver, map, scen, seed, agents"
+        ).fetchall()
 
 
 def test_an_experiment_expands_to_its_runs(movingai, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
@@ -63,7 +65,7 @@ def test_an_experiment_expands_to_its_runs(movingai, tmp_path: Path) -> None:  #
     [
         (
             ("time_limit = 10\n[[solvers]]", "time_limit = 'soon'\n[[solvers]]"),
-            "solvers[0].time_limit: must be a positive number of seconds, got 'soon'",
+            "solvers[0].time_limit: must be a number of seconds above 0 and at most 1000000, got 'soon'",
         ),
         (
             ("agents = [5, 10]", 'agents = [5, "x"]'),
@@ -95,7 +97,7 @@ def test_unknown_solver_parameter_and_map_fail_before_any_run(movingai, tmp_path
     path = write(tmp_path, TINY.replace('variant = "basic"', 'variant = "fancy"'))
     out = tmp_path / "r.db"
     result = harness("sweep", str(path), "--out", str(out))
-    assert result.exit_code == 2 and f"{path}: solvers[1]:" in result.stderr and "fancy" in result.stderr
+    assert result.exit_code == 2 and f"{path}: solvers[1]" in result.stderr and "fancy" in result.stderr
     assert not out.exists()
     path = write(tmp_path, TINY.replace("random-32-32-20", "random-99"))
     result = harness("sweep", str(path), "--out", str(out))
@@ -166,10 +168,8 @@ def test_sigkill_halfway_then_rerun_completes_without_duplicates(movingai, tmp_p
 
 
 def test_a_dask_worker_killed_mid_run_loses_and_doubles_nothing(movingai, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
-    import dask
     from distributed import Client, LocalCluster
 
-    dask.config.set({"distributed.worker.daemon": False})
     path, out = write(tmp_path, SLOW), tmp_path / "r.db"
     with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:
         with Client(cluster) as client:
@@ -204,3 +204,24 @@ def test_a_sweep_on_the_builtin_dataset_runs(tmp_path: Path) -> None:
     assert sorted((r[2], r[4], r[5], r[7]) for r in rows(out)) == [
         ("lab-6x6", seed, agents, "solved") for seed in (0, 1) for agents in (2, 3)
     ]
+
+
+def test_closing_a_local_backend_kills_its_runs_in_flight(tmp_path: Path) -> None:
+    from misbehaving import Spawner, running, still_running, wait_for_pid
+
+    from harness import plugins
+    from harness.experiment import Job
+    from harness.results.store import RunKey
+    from harness.runner import RunStopped
+    from harness.sweep import LocalBackend
+
+    instance = plugins.DATASETS.get("builtin")().generated("lab-6x6", 2, 0)
+    params = {"spawn": "popen", "end": "hang", "pidfile": str(tmp_path / "pids")}
+    key = RunKey(Spawner.name, Spawner.version, params, instance.provenance, 600.0, 0)
+    backend = LocalBackend(1)
+    future = backend.submit(Job(key, Spawner, params, instance, 600.0, None, 0, "spawner"))
+    sleeper = wait_for_pid(tmp_path / "pids")
+    assert running(sleeper)
+    backend.close()  # what an interrupted sweep does
+    assert isinstance(future.exception(timeout=30), RunStopped)
+    assert still_running([sleeper]) == []
