@@ -21,7 +21,7 @@ from rich.console import Console
 from rich.table import Table
 
 from ..errors import HarnessError
-from ..results.store import file_in_the_way, path_kind
+from ..results.files import file_in_the_way, path_kind
 
 
 def print_table(table: Table, width: int | None = None) -> None:

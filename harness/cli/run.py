@@ -16,7 +16,8 @@ from ..errors import HarnessError
 from ..interfaces import parse_texts
 from ..limits import checked
 from ..model import Instance
-from ..results.store import ResultStore, check_writable
+from ..results.files import check_writable
+from ..results.store import ResultStore
 from ..results.summary import run_json
 from ..runner import limit_threads
 from ..selection import Selection, parse_list

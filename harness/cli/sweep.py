@@ -16,7 +16,8 @@ from .. import limits
 from ..errors import HarnessError
 from ..experiment import Job, jobs, load
 from ..limits import checked
-from ..results.store import ResultStore, check_writable
+from ..results.files import check_writable
+from ..results.store import ResultStore
 from ..runner import limit_threads
 from ..sweep import Backend, DaskBackend, LocalBackend, Progress, run_sweep
 

@@ -34,7 +34,7 @@ from typing import Any
 import pandas as pd
 
 from .declarations import meter_figures
-from .store import readable
+from .rows import readable
 
 KEY_COLUMNS = (
     *("id", "solver", "solver_version", "dataset", "map", "scen_type", "scen", "seed", "agents", "solver_seed"),

@@ -17,7 +17,8 @@ from ..errors import HarnessError
 from ..interfaces import Dataset
 from ..ledger import InformationLedger
 from ..model import Instance
-from .store import CorruptRow, ResultStore, decode, readable, warn
+from .rows import CorruptRow, decode, readable, warn
+from .store import ResultStore
 
 #: The stored values checked before a run is redrawn or exported (all of them).
 DECODED = ("params", "stats", "metrics", "violations", "sources", "notes", "solution", "ledger")
