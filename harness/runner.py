@@ -1,26 +1,22 @@
 """One isolated, bounded run: a solver on an instance, in a child process.
 
-The child is the leader of a session of its own and the subreaper of every
-process the solver starts, so the run's whole process tree can be found and
-killed: by the harness at the deadline (``kill_after``), and by the child
-itself before it reports, at the end of every run. Its address space is capped
-(never above a hard limit already in force; the run's ``notes`` then say so),
-and what it and its processes write to stdout and stderr becomes the run's
-``log``, never the harness's own output. The child checks the solver's output
-against the interface (a declared status, paths of integer cells) before
-reporting it, and every returned solution is judged by the independent
-validator here, in the parent: a solver that hangs, crashes, allocates without
+``run_isolated`` starts the run's child from the fork server (also from a
+daemonic process, a Dask worker), waits for its report until ``kill_after``
+the time limit and judges it. The child is contained before the solver starts
+(``containment``: a session of its own, the subreaper of every process the
+solver starts, its address space capped, its output the run's ``log``), checks
+what the solver returned against the interface (``reported``), kills every
+process the solver started and reports. The parent kills the whole tree of a
+child that does not report in time, and judges every returned solution with
+the independent validator: a solver that hangs, crashes, allocates without
 bound, starts processes or returns junk is recorded and the harness goes on.
 """
 
 from __future__ import annotations
 
-import ctypes
 import multiprocessing
 import multiprocessing.connection
-import multiprocessing.forkserver
 import multiprocessing.reduction
-import operator
 import os
 import resource
 import signal
@@ -28,17 +24,17 @@ import sys
 import threading
 import time
 import traceback
-from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
-from typing import Any, cast, get_args
+from typing import Any
 
-import numpy as np
-
-from . import __version__
+from . import __version__, containment
+from .containment import LOG_BYTES as LOG_BYTES  # re-exported: how much of a run's output its log keeps
+from .containment import memory_cap
 from .errors import HarnessError
-from .interfaces import SolveContext, Solver, SolverOutput, Status
+from .interfaces import SolveContext, Solver
 from .ledger import InformationLedger
 from .model import Instance, costs
+from .reported import Malformed, checked_output
 from .validate import validate
 
 _context = multiprocessing.get_context("forkserver")
@@ -124,12 +120,6 @@ class _Refused:
 
 _Report = _Returned | _Failed | _Refused
 
-#: Statuses a solver may return (``interfaces.Status``); the others are the harness's verdicts.
-DECLARED = get_args(Status)
-#: How much of a run's output its log keeps: the last 64 KiB.
-LOG_BYTES = 64 * 1024
-_MB = 1024 * 1024
-
 
 class RunStopped(Exception):
     """A run killed before its end because its caller stopped it (an interrupted sweep)."""
@@ -140,172 +130,7 @@ def kill_after(time_limit: float) -> float:
     return time_limit * 1.1 + 1.0
 
 
-def memory_cap(memory_limit_mb: int | None) -> tuple[int | None, tuple[str, ...]]:
-    """The address-space cap, in bytes, a run gets for ``memory_limit_mb`` and the
-    note that records it when a lower hard limit already in force (``ulimit -v``,
-    a cluster's) lowers it: a child cannot raise its hard limit, only meet it."""
-    if not memory_limit_mb:
-        return None, ()
-    requested = memory_limit_mb * _MB
-    hard = resource.getrlimit(resource.RLIMIT_AS)[1]
-    if hard == resource.RLIM_INFINITY or hard >= requested:
-        return requested, ()
-    return hard, (f"memory cap {memory_limit_mb} MB lowered to the hard limit {hard / _MB:g} MB already in force",)
-
-
-# --- the process tree ----------------------------------------------------------------------------
-
-_PR_SET_PDEATHSIG = 1
-_PR_SET_CHILD_SUBREAPER = 36
-_libc = ctypes.CDLL(None, use_errno=True) if sys.platform == "linux" else None
-
-
-def _contain() -> None:
-    """Make this child a session leader (its process group is killed whole), the
-    subreaper of its descendants (an orphan of a process the solver started stays
-    findable under it) and mortal with its parent, the fork server. The fork
-    server lives while any process holds the fd it hands each child (so that
-    children may start processes of their own through it); closed here, it ends
-    with the harness process, and this child with it."""
-    os.setsid()
-    server = multiprocessing.forkserver._forkserver
-    alive = getattr(server, "_forkserver_alive_fd", None)
-    if alive is not None:
-        os.close(alive)
-        server._forkserver_alive_fd = None  # type: ignore[attr-defined]
-    if _libc is not None:
-        _libc.prctl(_PR_SET_CHILD_SUBREAPER, 1, 0, 0, 0)
-        _libc.prctl(_PR_SET_PDEATHSIG, signal.SIGKILL, 0, 0, 0)
-
-
-def _proc_stat(pid: int | str) -> list[bytes] | None:
-    """The fields of ``/proc/PID/stat`` after the command name (state, ppid, pgrp, ...)."""
-    try:
-        with open(f"/proc/{pid}/stat", "rb") as stat:
-            text = stat.read()
-    except OSError:
-        return None
-    return text[text.rfind(b")") + 2 :].split()
-
-
-def _parents() -> dict[int, int]:
-    """Every process's parent, read from ``/proc``."""
-    table = {}
-    for name in os.listdir("/proc") if os.path.isdir("/proc") else ():
-        fields = _proc_stat(name) if name.isdigit() else None
-        if fields is not None:
-            table[int(name)] = int(fields[1])
-    return table
-
-
-def _stop_descendants(root: int) -> list[int]:
-    """Stop (SIGSTOP) every descendant of ``root`` and list them. Each is stopped
-    before its children are looked for, and the table is read again until a pass
-    finds none new, so none escapes by forking meanwhile."""
-    found: list[int] = []
-    while True:
-        children: dict[int, list[int]] = {}
-        for pid, parent in _parents().items():
-            children.setdefault(parent, []).append(pid)
-        known, queue, new = {root, *found}, [root, *found], []
-        while queue:
-            for pid in children.get(queue.pop(), ()):
-                if pid not in known:
-                    _signal(pid, signal.SIGSTOP)
-                    known.add(pid)
-                    queue.append(pid)
-                    new.append(pid)
-        if not new:
-            return found
-        found.extend(new)
-
-
-def _signal(pid: int, signum: int) -> None:
-    try:
-        os.kill(pid, signum)
-    except OSError:
-        pass  # gone already (or not ours to signal)
-
-
-def _kill_group(pgid: int) -> None:
-    try:
-        os.killpg(pgid, signal.SIGKILL)
-    except OSError:
-        pass  # no process left in it
-
-
-def _kill_tree(pid: int) -> list[int]:
-    """Stop the run's child, then each of its descendants, then kill them all and
-    the child's process group; the descendants killed."""
-    _signal(pid, signal.SIGSTOP)
-    descendants = _stop_descendants(pid)
-    for each in (pid, *descendants):
-        _signal(each, signal.SIGKILL)
-    _kill_group(pid)
-    return descendants
-
-
-def _alive(pid: int) -> bool:
-    fields = _proc_stat(pid)
-    return fields is not None and fields[0] not in (b"Z", b"X")
-
-
-def _wait_gone(pids: list[int], timeout: float = 2.0) -> None:
-    """Wait (a bounded time) until the killed ``pids`` are dead, zombies included."""
-    give_up = time.monotonic() + timeout
-    while pids and time.monotonic() < give_up:
-        pids = [pid for pid in pids if _alive(pid)]
-        if pids:
-            time.sleep(0.002)
-
-
-def _has_children() -> bool:
-    """Whether this process has a child (reaping any that already exited)."""
-    while True:
-        try:
-            pid, _ = os.waitpid(-1, os.WNOHANG)
-        except ChildProcessError:
-            return False
-        if pid == 0:
-            return True
-
-
-def _end_descendants(timeout: float = 2.0) -> None:
-    """In the child, after the solver: kill every process it started and reap them
-    (as their subreaper the child inherits each orphan, so every one is a descendant)."""
-    if not _has_children():
-        return
-    for pid in _stop_descendants(os.getpid()):
-        _signal(pid, signal.SIGKILL)
-    give_up = time.monotonic() + timeout
-    while _has_children() and time.monotonic() < give_up:
-        time.sleep(0.001)
-
-
 # --- the child -----------------------------------------------------------------------------------
-
-
-def _capture_output(log: Any) -> None:
-    """Point fds 1 and 2 (inherited by every process the solver starts) at the
-    run's log pipe, and line-buffer Python's streams so a killed run's lines are there."""
-    for stream in (sys.stdout, sys.stderr):
-        if stream is not None:
-            stream.flush()
-    os.dup2(log.fileno(), 1)
-    os.dup2(log.fileno(), 2)
-    log.close()
-    for stream in (sys.stdout, sys.stderr):
-        reconfigure = getattr(stream, "reconfigure", None)
-        if reconfigure is not None:
-            reconfigure(line_buffering=True)
-
-
-def _cap_memory(cap: int) -> None:
-    """Cap the address space at ``cap`` bytes, never above the hard limit in force here."""
-    hard = resource.getrlimit(resource.RLIMIT_AS)[1]
-    if hard != resource.RLIM_INFINITY:
-        cap = min(cap, hard)
-    resource.setrlimit(resource.RLIMIT_AS, (cap, cap))
 
 
 def _child(
@@ -320,15 +145,15 @@ def _child(
 ) -> None:
     """The run: contained, solved, cleaned up, reported; then the child ends its
     process group with itself in it (whatever is left in it dies)."""
-    _contain()
-    _capture_output(log)
+    containment.contain()
+    containment.capture_output(log)
     me = os.getpid()
     if memory_cap_bytes:
-        _cap_memory(memory_cap_bytes)
+        containment.cap_memory(memory_cap_bytes)
     report = _solve(solver_cls, params, instance, time_limit, memory_cap_bytes, seed)
     if os.getpid() != me:  # a copy the solver forked returned from ``solve``: only the run reports
         os._exit(0)
-    _end_descendants()
+    containment.end_descendants()
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     _send(conn, replace(report, peak_memory_mb=peak))
     for stream in (sys.stdout, sys.stderr):
@@ -373,7 +198,7 @@ def _solve(
         runtime = time.perf_counter() - started
         return _returned(output, context, runtime)
     except MemoryError:
-        cap = f"{(memory_cap_bytes or 0) / _MB:g}"
+        cap = f"{(memory_cap_bytes or 0) / containment.MB:g}"
         return _Failed("out-of-memory", f"MemoryError above the {cap} MB cap", time.perf_counter() - started)
     except HarnessError as error:
         return _Refused(str(error), time.perf_counter() - started)
@@ -383,93 +208,17 @@ def _solve(
         return _Failed("error", text, time.perf_counter() - started)
 
 
-# --- what a solver returned, checked in the child ------------------------------------------------
-
-
-class _Malformed(Exception):
-    """A solver's output that breaks the interface: the run's status and why."""
-
-    def __init__(self, status: str, problem: str) -> None:
-        super().__init__(problem)
-        self.status = status
-
-
 def _returned(output: object, context: SolveContext, runtime: float) -> _Returned | _Failed:
-    """The report of a solver that returned: its output in plain types, or the
-    first way it breaks the interface (an ``error``; malformed paths of a
-    ``solved`` claim are ``invalid``)."""
+    """The report of a solver that returned: its output in plain types, or an
+    ``error`` saying how it breaks the interface (``reported.checked_output``)."""
     try:
-        status, paths = _checked(output)
-        if not isinstance(context.stats, dict) or not all(isinstance(key, str) for key in context.stats):
-            raise _Malformed("error", f"context.stats must be a dict with string keys, got {_show(context.stats)}")
-    except _Malformed as problem:
-        if problem.status == "error":
-            return _Failed("error", f"solver output rejected: {problem}", runtime)
-        status, paths, note = problem.status, None, f"solver returned malformed paths: {problem}"
-    else:
-        assert isinstance(output, SolverOutput)
-        note = str(output.message)
-    return _Returned(status, paths, note, context.stats, context.ledger.to_arrays(), runtime)
+        status, paths, message = checked_output(output, context.stats)
+    except Malformed as problem:
+        return _Failed("error", f"solver output rejected: {problem}", runtime)
+    return _Returned(status, paths, message, context.stats, context.ledger.to_arrays(), runtime)
 
 
-def _checked(output: object) -> tuple[str, list[list[tuple[int, int]]] | None]:
-    """``output``'s status and, for ``solved``, its paths as lists of int pairs."""
-    if not isinstance(output, SolverOutput):
-        raise _Malformed("error", f"solve returned {_show(output)}, not a SolverOutput")
-    status = output.status
-    if not isinstance(status, str) or status not in DECLARED:
-        raise _Malformed("error", f"unknown status {_show(status)} (declared: {', '.join(DECLARED)})")
-    if status != "solved" or output.paths is None:
-        return status, None
-    return status, _cells(output.paths)
-
-
-def _cells(paths: object) -> list[list[tuple[int, int]]]:
-    """``paths`` as lists of ``(row, col)`` int pairs (numpy integers converted);
-    anything else (floats, strings, bools, None, other shapes) is malformed."""
-    if not _is_sequence(paths):
-        raise _Malformed("invalid", f"paths must be a list of paths, got {_show(paths)}")
-    clean = []
-    for agent, path in enumerate(cast(Sequence[Any], paths)):
-        if not _is_sequence(path):
-            raise _Malformed("invalid", f"agent {agent}'s path must be a list of cells, got {_show(path)}")
-        cells = []
-        for t, cell in enumerate(cast(Sequence[Any], path)):
-            pair = _pair(cell)
-            if pair is None:
-                raise _Malformed(
-                    "invalid", f"agent {agent} at t={t}: {_show(cell)} is not a (row, col) pair of integers"
-                )
-            cells.append(pair)
-        clean.append(cells)
-    return clean
-
-
-def _is_sequence(value: object) -> bool:
-    if isinstance(value, np.ndarray):
-        return value.ndim >= 1
-    return isinstance(value, Sequence) and not isinstance(value, (str, bytes, bytearray))
-
-
-def _pair(cell: Any) -> tuple[int, int] | None:
-    if not _is_sequence(cell) or len(cell) != 2:
-        return None
-    row, col = _integer(cell[0]), _integer(cell[1])
-    return None if row is None or col is None else (row, col)
-
-
-def _integer(value: Any) -> int | None:
-    if isinstance(value, bool):
-        return None
-    try:
-        return operator.index(value)  # anything with __index__: int, numpy integers
-    except Exception:
-        return None
-
-
-def _show(value: object) -> str:
-    text = repr(value)
-    return text if len(text) <= 60 else text[:57] + "..."
+# --- the parent ----------------------------------------------------------------------------------
 
 
 def check_importable(solver_cls: type[Solver]) -> None:
@@ -514,7 +263,7 @@ def run_isolated(
         args=(sender, log_writer, solver_cls, params, instance, time_limit, cap, seed),
         daemon=True,
     )
-    log = _Tail()
+    log = containment.Tail()
     wall_start = time.perf_counter()
     try:
         _start(process)
@@ -565,7 +314,7 @@ def _start(process: multiprocessing.process.BaseProcess) -> None:
 
 
 def _await(
-    process: Any, receiver: Any, log_reader: Any, log: _Tail, budget: float, stop: threading.Event | None
+    process: Any, receiver: Any, log_reader: Any, log: containment.Tail, budget: float, stop: threading.Event | None
 ) -> tuple[_Report | None, bool]:
     """The child's report (None if it ended without one) and whether the budget ran
     out first; what it writes meanwhile goes to ``log``. ``stop`` is looked at every 0.1 s."""
@@ -603,62 +352,14 @@ def _finish(process: Any, reported: bool) -> None:
     group is killed (what left its session with it gone cannot be found)."""
     killed = False
     if not reported and process.is_alive():
-        _wait_gone(_kill_tree(process.pid))
+        containment.wait_gone(containment.kill_tree(process.pid))
         killed = True
     process.join(5)
     if process.is_alive():  # reported, then stuck
-        _wait_gone(_kill_tree(process.pid))
+        containment.wait_gone(containment.kill_tree(process.pid))
         process.join()
     elif not reported and not killed:
-        _kill_group(process.pid)
-
-
-class _Tail:
-    """The last ``LOG_BYTES`` a run wrote, and how many came before them."""
-
-    def __init__(self) -> None:
-        self.kept = bytearray()
-        self.dropped = 0
-
-    def read(self, conn: Any) -> bool:
-        """Read what is there; False at the end (or on an error)."""
-        try:
-            data = os.read(conn.fileno(), 1 << 16)
-        except BlockingIOError:
-            return True
-        except OSError:
-            return False
-        self.kept += data
-        if len(self.kept) > 2 * LOG_BYTES:
-            excess = len(self.kept) - LOG_BYTES
-            del self.kept[:excess]
-            self.dropped += excess
-        return bool(data)
-
-    def drain(self, conn: Any) -> None:
-        """Read what is left without waiting (a process that escaped may hold the pipe open)."""
-        try:
-            os.set_blocking(conn.fileno(), False)
-        except OSError:
-            return
-        while True:
-            try:
-                data = os.read(conn.fileno(), 1 << 16)
-            except OSError:
-                return
-            if not data:
-                return
-            self.kept += data
-            if len(self.kept) > 2 * LOG_BYTES:
-                excess = len(self.kept) - LOG_BYTES
-                del self.kept[:excess]
-                self.dropped += excess
-
-    def text(self) -> str:
-        excess = max(0, len(self.kept) - LOG_BYTES)
-        dropped = self.dropped + excess
-        tail = bytes(self.kept[excess:]).decode("utf-8", errors="replace")
-        return f"[{dropped} earlier bytes not kept]\n{tail}" if dropped else tail
+        containment.kill_group(process.pid)
 
 
 def _outcome(

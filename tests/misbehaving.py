@@ -203,6 +203,7 @@ GARBAGE: dict[str, Callable[[SolverOutput, SolveContext], object]] = {
     "numpy-arrays": lambda out, ctx: SolverOutput("solved", [np.array(path) for path in out.paths or []]),
     "out-of-bounds": lambda out, ctx: _replace_cell(out, (-1, 10**30)),
     "stats-a-list": lambda out, ctx: _set_stats(ctx, [1, 2], out),
+    "stats-a-list-and-float-cell": lambda out, ctx: _set_stats(ctx, [1, 2], _replace_cell(out, (1.5, 2))),
     "stats-unpicklable": lambda out, ctx: _set_stats(ctx, {"gen": (i for i in range(3))}, out),
 }
 

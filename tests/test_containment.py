@@ -151,6 +151,7 @@ def test_a_lower_hard_memory_limit_is_met_and_noted_even_when_the_run_fails() ->
         ("status-none", "unknown status None (declared: solved, unsolved, infeasible, timeout)"),
         ("not-an-output", "solve returned None, not a SolverOutput"),
         ("stats-a-list", "context.stats must be a dict with string keys, got [1, 2]"),
+        ("stats-a-list-and-float-cell", "context.stats must be a dict with string keys, got [1, 2]"),
     ],
 )
 def test_an_output_breaking_the_interface_is_an_error(lab: Dataset, kind: str, message: str) -> None:
