@@ -290,6 +290,9 @@ def test_a_meter_that_raises_marks_its_figures_failed_and_the_run_is_kept(regist
     assert metrics[3]["meter_errors"] == {"fragile": "ZeroDivisionError: no hops to divide by"}
     assert all(isinstance(metrics[n]["information_units"], int) for n in rows)  # the other meter measured each run
     assert [rows[n]["fragile_hops"] for n in (1, 2, 3)] == [3, None, None]
+    shown = CliRunner().invoke(build(), ["show", str(out), "--run", str(rows[3]["id"]), "--out", str(tmp_path / "a.svg")])
+    assert shown.exit_code == 0, shown.output
+    assert f"Note: meter fragile failed on run {rows[3]['id']}: ZeroDivisionError: no hops to divide by" in shown.stderr
 
 
 # --- meta-tests: the plugin surface stays honest --------------------------------

@@ -4,10 +4,12 @@ the run's notes and solver log."""
 from __future__ import annotations
 
 import io
+import json
 from pathlib import Path
 
 import click
 
+from ..campaign import METER_ERRORS
 from ..errors import HarnessError
 from ..results.animate import alerts, gif, svg
 from ..results.stored import StoredRun, open_results, select
@@ -42,9 +44,13 @@ def command(results: str, run_id: int, out: str) -> None:
 
 
 def _tell(run: StoredRun) -> None:
-    """The run's notes (how it was bounded) and the solver's log, when it has them."""
+    """The run's notes (how it was bounded), meters that failed on it and the
+    solver's log, when it has them."""
     for note in run.notes:
         click.echo(f"Note: {note}", err=True)
+    failed = json.loads(run.row["metrics"] or "{}").get(METER_ERRORS, {})  # decoded once already: valid JSON
+    for meter, message in sorted(failed.items()):
+        click.echo(f"Note: meter {meter} failed on run {run.id}: {message}", err=True)
     log = run.row["log"]
     if log:
         click.echo(f"Solver log of run {run.id}:", err=True)
