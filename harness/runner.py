@@ -24,6 +24,7 @@ import sys
 import threading
 import time
 import traceback
+import types
 from dataclasses import dataclass, field, replace
 from typing import Any
 
@@ -49,16 +50,27 @@ PARENT_ONLY = frozenset({"networkx", "pandas", "matplotlib", "PIL"})
 
 def preload(modules: list[str]) -> None:
     """Have the fork server import, once, ``modules`` (the solvers about to run)
-    and every package this process has imported so far but ``PARENT_ONLY``.
-    Each run's child re-runs the main module's imports (multiprocessing does,
-    outside ``__main__`` guards); with them already in the server they cost
-    nothing. Effective only before this process's first run starts the server."""
-    loaded = {
-        name.split(".")[0]
-        for name, module in list(sys.modules.items())
-        if getattr(module, "__file__", None) and not name.startswith("_")
-    } - PARENT_ONLY
-    _context.set_forkserver_preload(["harness.runner", *modules, *sorted(loaded - set(modules))])
+    and what this process has imported so far: every package but
+    ``PARENT_ONLY``, and by full name every module of the harness and of the
+    solvers' packages that uses none of them. Each run's child re-runs the main
+    module's imports (multiprocessing does, outside ``__main__`` guards: the
+    ``harness`` script imports ``harness.cli``); with them already in the server
+    they cost nothing (a submodule not preloaded cost each run about 10 ms).
+    Effective only before this process's first run starts the server."""
+    own = {"harness", *(name.split(".")[0] for name in modules)}
+    loaded = [(name, module) for name, module in list(sys.modules.items()) if _preloadable(name, module)]
+    packages = {name.split(".")[0] for name, _ in loaded}
+    submodules = {name for name, _ in loaded if name.split(".")[0] in own}
+    _context.set_forkserver_preload(["harness.runner", *modules, *sorted((packages | submodules) - set(modules))])
+
+
+def _preloadable(name: str, module: object) -> bool:
+    """A module the fork server may import: from a file, not private, from no
+    ``PARENT_ONLY`` package, and holding none of them (``import pandas`` at its top)."""
+    if not getattr(module, "__file__", None) or name.startswith("_") or name.split(".")[0] in PARENT_ONLY:
+        return False
+    held = (value.__name__ for value in vars(module).values() if isinstance(value, types.ModuleType))
+    return not any(held_name.split(".")[0] in PARENT_ONLY for held_name in held)
 
 
 #: Statuses a run can end with.

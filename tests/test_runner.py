@@ -130,3 +130,22 @@ def test_parent_only_packages_stay_out_of_solver_processes(lab: Dataset) -> None
     preload([Snoop.__module__])
     result = run_isolated(Snoop, {}, lab.generated("lab-6x6", 2, 0), 10.0, None)
     assert (result.status, result.error) == ("unsolved", "loaded: ")
+
+
+def test_preload_names_the_harness_modules_the_parent_imported_but_none_holding_parent_only_packages() -> None:
+    import multiprocessing.forkserver
+
+    import harness.campaign  # noqa: F401  # the `harness` script's children re-import what its main module did
+    import harness.results.frame  # noqa: F401  # holds pandas: importing it in the fork server would load pandas
+    from harness.runner import preload
+
+    server = multiprocessing.forkserver._forkserver  # type: ignore[attr-defined]
+    before = list(server._preload_modules)
+    try:
+        preload(["harness_pp"])
+        listed = server._preload_modules
+    finally:
+        server._preload_modules = before
+    assert listed[:2] == ["harness.runner", "harness_pp"]
+    assert {"harness.campaign", "harness.results.store", "harness.plugins"} <= set(listed)
+    assert not {"harness.results.frame", "pandas", "networkx"} & set(listed)
