@@ -81,10 +81,9 @@ def check_readable(path: Path) -> None:
         raise HarnessError(f"{path}: not a regular file, not a results file")
 
 
-def check_target(path: Path) -> None:
-    """A results file can be made or written at ``path``: refused in one line
-    when it is a folder or a device, or when a file stands where a folder of
-    its path should be; missing folders are made."""
+def _check_place(path: Path) -> str:
+    """Refuse a results path that is a folder or a device, or has a file where a
+    folder of it should be; what stands there (``path_kind``)."""
     kind = path_kind(path, path)
     if kind == "folder":
         raise HarnessError(f"--out {path}: is a directory; give a results file such as results/harness.db")
@@ -93,6 +92,14 @@ def check_target(path: Path) -> None:
     blocking = file_in_the_way(path.parent, path)
     if blocking is not None:
         raise HarnessError(f"{path}: {blocking} is a file, not a folder")
+    return kind
+
+
+def check_target(path: Path) -> None:
+    """A results file can be made or written at ``path``: refused in one line
+    when it is a folder or a device, or when a file stands where a folder of
+    its path should be; missing folders are made."""
+    _check_place(path)
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
     except OSError as error:
@@ -109,16 +116,9 @@ def check_writable(path: str | Path) -> None:
     from .store import ResultStore  # here, not at the top: the store module imports this one
 
     path = Path(path)
-    kind = path_kind(path, path)
-    if kind == "folder":
-        raise HarnessError(f"--out {path}: is a directory; give a results file such as results/harness.db")
-    if kind == "other":
-        raise HarnessError(f"{path}: not a regular file; give a results file such as results/harness.db")
+    kind = _check_place(path)
     if kind == "file":
         ResultStore(path, readonly=True).close()  # its format
-    blocking = file_in_the_way(path.parent, path)
-    if blocking is not None:
-        raise HarnessError(f"{path}: {blocking} is a file, not a folder")
     existing = next(p for p in (path.parent, *path.parent.parents) if path_kind(p, path) == "folder")
     longest = os.pathconf(existing, "PC_NAME_MAX")
     for part in path.relative_to(existing).parts if kind == "missing" else ():
