@@ -52,25 +52,39 @@ def preload(modules: list[str]) -> None:
     """Have the fork server import, once, ``modules`` (the solvers about to run)
     and what this process has imported so far: every package but
     ``PARENT_ONLY``, and by full name every module of the harness and of the
-    solvers' packages that uses none of them. Each run's child re-runs the main
-    module's imports (multiprocessing does, outside ``__main__`` guards: the
-    ``harness`` script imports ``harness.cli``); with them already in the server
-    they cost nothing (a submodule not preloaded cost each run about 10 ms).
+    solvers' packages that does not bring one in (``_clean``). Each run's child
+    re-runs the main module's imports (multiprocessing does, outside
+    ``__main__`` guards: the ``harness`` script imports ``harness.cli``); with
+    them already in the server they cost nothing (the harness submodules a
+    sweep's driver imports cost each run about 10 ms when they were not).
     Effective only before this process's first run starts the server."""
     own = {"harness", *(name.split(".")[0] for name in modules)}
-    loaded = [(name, module) for name, module in list(sys.modules.items()) if _preloadable(name, module)]
-    packages = {name.split(".")[0] for name, _ in loaded}
-    submodules = {name for name, _ in loaded if name.split(".")[0] in own}
+    loaded = {name: module for name, module in list(sys.modules.items()) if getattr(module, "__file__", None)}
+    packages = {name.split(".")[0] for name in loaded if not name.startswith("_")} - PARENT_ONLY
+    submodules = _clean({name: module for name, module in loaded.items() if name.split(".")[0] in own})
     _context.set_forkserver_preload(["harness.runner", *modules, *sorted((packages | submodules) - set(modules))])
 
 
-def _preloadable(name: str, module: object) -> bool:
-    """A module the fork server may import: from a file, not private, from no
-    ``PARENT_ONLY`` package, and holding none of them (``import pandas`` at its top)."""
-    if not getattr(module, "__file__", None) or name.startswith("_") or name.split(".")[0] in PARENT_ONLY:
-        return False
-    held = (value.__name__ for value in vars(module).values() if isinstance(value, types.ModuleType))
-    return not any(held_name.split(".")[0] in PARENT_ONLY for held_name in held)
+def _clean(candidates: dict[str, Any]) -> set[str]:
+    """The ``candidates`` whose import brings in no ``PARENT_ONLY`` package: none
+    of the modules they hold at their top (``import pandas``, ``from .frame
+    import read_results``) is one, or is a candidate that does."""
+    held = {name: _held(module) for name, module in candidates.items()}
+    dirty = {name for name, refs in held.items() if any(ref.split(".")[0] in PARENT_ONLY for ref in refs)}
+    while grown := {name for name, refs in held.items() if name not in dirty and refs & dirty}:
+        dirty |= grown
+    return {name for name in candidates if name not in dirty and not name.split(".")[-1].startswith("_")}
+
+
+def _held(module: Any) -> set[str]:
+    """The modules ``module`` holds at its top: modules it imported, and those of
+    the classes and functions it imported from others."""
+    refs = set()
+    for value in vars(module).values():
+        name = value.__name__ if isinstance(value, types.ModuleType) else getattr(value, "__module__", None)
+        if isinstance(name, str) and name != module.__name__:
+            refs.add(name)
+    return refs
 
 
 #: Statuses a run can end with.

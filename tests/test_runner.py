@@ -137,15 +137,26 @@ def test_preload_names_the_harness_modules_the_parent_imported_but_none_holding_
 
     import harness.campaign  # noqa: F401  # the `harness` script's children re-import what its main module did
     import harness.results.frame  # noqa: F401  # holds pandas: importing it in the fork server would load pandas
+    import harness.results.summary  # noqa: F401  # imports tables (pandas) only inside a function: preloaded
     from harness.runner import preload
 
+    import sys
+    import types
+
+    from harness.results.tables import aggregate
+
+    holder = types.ModuleType("harness.holder")  # holds a function of tables, which holds pandas
+    holder.__file__, holder.aggregate = "holder.py", aggregate  # type: ignore[attr-defined]
     server = multiprocessing.forkserver._forkserver  # type: ignore[attr-defined]
     before = list(server._preload_modules)
+    sys.modules["harness.holder"] = holder
     try:
         preload(["harness_pp"])
         listed = server._preload_modules
     finally:
         server._preload_modules = before
+        del sys.modules["harness.holder"]
     assert listed[:2] == ["harness.runner", "harness_pp"]
     assert {"harness.campaign", "harness.results.store", "harness.plugins"} <= set(listed)
-    assert not {"harness.results.frame", "pandas", "networkx"} & set(listed)
+    assert "harness.results.summary" in listed
+    assert not {"harness.results.frame", "harness.results.tables", "harness.holder", "pandas"} & set(listed)
