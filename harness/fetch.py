@@ -38,11 +38,18 @@ def data_dir() -> Path:
 def normalise_source(source: str) -> str:
     """A base URL ending in ``/``; plain paths become ``file://`` URLs."""
     if "://" not in source:
-        path = Path(source).expanduser().resolve()
-        if not path.is_dir():
-            raise HarnessError(f"--from {source}: no such directory")
+        try:
+            path = Path(source).expanduser().resolve()
+            kind = "folder" if path.is_dir() else "file" if path.exists() else None
+        except (OSError, RuntimeError) as error:  # a name too long, a symlink loop
+            raise HarnessError(f"--from {source}: {getattr(error, 'strerror', None) or error}") from None
+        if kind != "folder":
+            raise HarnessError(f"--from {source}: {'is a file, not a' if kind else 'no such'} directory")
         return path.as_uri() + "/"
-    scheme = urllib.parse.urlparse(source).scheme
+    try:
+        scheme = urllib.parse.urlparse(source).scheme
+    except ValueError as error:  # an unclosed IPv6 bracket, a bad port
+        raise HarnessError(f"source {source}: not a valid URL ({error})") from None
     if scheme not in ("http", "https", "file"):
         raise HarnessError(f"source {source}: only http://, https:// and file:// URLs or a directory are supported")
     return source if source.endswith("/") else source + "/"

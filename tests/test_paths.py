@@ -203,3 +203,21 @@ def test_a_bad_results_file_fails_before_any_download(data_dir: Path, tmp_path: 
     args = ["run", "--solver", "pp", "--agents", "2", "--out", out] if command == "run" else ["sweep", str(experiment), "--out", out]
     user_error(harness(*args), f"{out}: {tmp_path / 'notes.txt'} is a file, not a folder")
     assert not data_dir.exists()  # the movingai dataset was not fetched for a run that could not be stored
+
+
+@pytest.mark.parametrize(
+    ("source", "line"),
+    [
+        ("missing", "--from {w}/missing: no such directory"),
+        ("notes.txt", "--from {w}/notes.txt: is a file, not a directory"),
+        ("notes.txt/below", "--from {w}/notes.txt/below: no such directory"),
+        ("y" * 300, "--from {w}/" + "y" * 300 + ": File name too long"),
+        ("http://[unclosed", "source http://[unclosed: not a valid URL (Invalid IPv6 URL)"),
+        ("ftp://host/", "source ftp://host/: only http://, https:// and file:// URLs or a directory are supported"),
+    ],
+)
+def test_a_fetch_source_at_the_path_cases(data_dir: Path, tmp_path: Path, source: str, line: str) -> None:
+    (tmp_path / "notes.txt").write_text("not a folder")
+    given = source if "://" in source else str(tmp_path / source)
+    user_error(harness("datasets", "fetch", "movingai", "--from", given), line.format(w=tmp_path))
+    assert not (data_dir / "movingai").exists()
