@@ -221,3 +221,10 @@ def test_a_fetch_source_at_the_path_cases(data_dir: Path, tmp_path: Path, source
     given = source if "://" in source else str(tmp_path / source)
     user_error(harness("datasets", "fetch", "movingai", "--from", given), line.format(w=tmp_path))
     assert not (data_dir / "movingai").exists()
+
+
+@pytest.mark.parametrize("run", ["0", "-1", str(2**64)])
+def test_a_run_id_that_no_run_has(results: Path, tmp_path: Path, run: str) -> None:
+    line = f"--run {run}: no run with this id in {results}"
+    user_error(harness("export", str(results), "--run", run, "--format", "json"), line)
+    user_error(harness("show", str(results), "--run", run, "--out", str(tmp_path / "a.svg")), line)

@@ -339,5 +339,8 @@ class ResultStore:
         yield from self.db.execute(f"SELECT *{absent} FROM runs ORDER BY id")
 
     def run(self, run_id: int) -> sqlite3.Row | None:
+        """The row with ``run_id``; None when there is none (ids are SQLite's 64-bit integers)."""
+        if not -(2**63) <= run_id < 2**63:
+            return None
         absent = "".join(f', NULL AS "{name}"' for name in self._absent)
         return self.db.execute(f"SELECT *{absent} FROM runs WHERE id = ?", (run_id,)).fetchone()
