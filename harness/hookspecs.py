@@ -15,7 +15,7 @@ import pluggy
 if TYPE_CHECKING:
     import click
 
-    from .interfaces import Dataset, Executor, Meter, Planner, Solver
+    from .interfaces import Dataset, Executor, Meter, Planner, Policy, Solver
 
 hookspec = pluggy.HookspecMarker("harness")
 hookimpl = pluggy.HookimplMarker("harness")
@@ -63,6 +63,17 @@ def register_planners(register: Callable[[type[Planner]], None]) -> None:
 
     Call ``register(PlannerClass)`` for each ``harness.Planner`` subclass (a
     search, or a learned policy) that solvers such as ``icmapf`` can select.
+    """
+
+
+@hookspec
+def register_policies(register: Callable[[type[Policy]], None]) -> None:
+    """Called when the policies are looked up (``harness models``, learned solvers).
+
+    Call ``register(PolicyClass)`` for each ``harness.Policy`` subclass: a
+    decentralized policy the rollout engine (``harness.rollout``) runs; its
+    solver is a ``harness.rollout.RolloutSolver`` registered with
+    ``register_solvers``.
     """
 
 

@@ -17,6 +17,8 @@ from dataclasses import dataclass, field
 from enum import Enum
 from typing import Any, ClassVar, Literal
 
+import numpy as np
+
 from .errors import HarnessError, ParameterError
 from .ledger import InformationLedger
 from .model import Cell, GridMap, Instance, Path, Provenance
@@ -334,6 +336,45 @@ class Planner(Plugin):
         """A path from ``request.start`` at ``request.start_time`` to ``request.target``
         (``path[k]`` at time ``start_time + k``) obeying every constraint, or
         ``None``. Raise ``harness.search.DeadlineExceeded`` past ``deadline``."""
+
+
+@dataclass(frozen=True)
+class RolloutState:
+    """What the rollout engine hands a policy each step: the map, every agent's
+    position and goal (``(n, 2)`` arrays of ``(row, col)``), the step, who is on
+    its goal, and each agent's previous action (``harness.rollout.Action``).
+    A decentralized policy must only use, for agent ``i``, what lies in its
+    view (or record in the ledger what else it reads)."""
+
+    grid: GridMap
+    positions: np.ndarray
+    goals: np.ndarray
+    t: int
+    arrived: np.ndarray
+    previous_actions: np.ndarray
+
+
+class Policy(Plugin):
+    """A decentralized policy: every step, each agent's action from what it
+    observes, for all agents at once (batched). The rollout engine
+    (``harness.rollout``) moves the agents and records in the ledger what each
+    senses inside its view of ``radius``; a policy records its messages
+    (kind ``message``: one item per message an agent receives, a request and a
+    reply two) and any information it reads beyond the view (kind ``global``).
+    """
+
+    #: The view radius: an agent senses the ``(2r+1) x (2r+1)`` box around it.
+    radius: ClassVar[int] = 4
+
+    def __init__(self, **params: Any) -> None:
+        self.params = resolve(f"policy {self.name}", self.parameters, params)
+
+    def reset(self, instance: Instance, seed: int) -> None:  # noqa: B027  # optional: stateless policies need none
+        """Start an episode (load networks, precompute distance maps); nothing by default."""
+
+    @abstractmethod
+    def act(self, state: RolloutState, ledger: InformationLedger) -> np.ndarray:
+        """Every agent's action, ``(n,)`` integer codes of ``harness.rollout.Action``."""
 
 
 class Dataset(Plugin):

@@ -20,7 +20,7 @@ import pluggy
 
 from . import hookspecs
 from .errors import HarnessError, PluginUnavailable
-from .interfaces import Dataset, Executor, Meter, Planner, Plugin, Solver
+from .interfaces import Dataset, Executor, Meter, Planner, Plugin, Policy, Solver
 
 ENTRY_POINT_GROUP = "harness"
 DISTRIBUTION = "mapf-harness"
@@ -186,7 +186,8 @@ METERS: Kind[Meter] = Kind("meter", "register_meters", Meter)
 EXECUTORS: Kind[Executor] = Kind("executor", "register_executors", Executor)
 DATASETS: Kind[Dataset] = Kind("dataset", "register_datasets", Dataset)
 PLANNERS: Kind[Planner] = Kind("planner", "register_planners", Planner)
-KINDS: tuple[Kind[Any], ...] = (SOLVERS, METERS, EXECUTORS, DATASETS, PLANNERS)
+POLICIES: Kind[Policy] = Kind("policy", "register_policies", Policy)
+KINDS: tuple[Kind[Any], ...] = (SOLVERS, METERS, EXECUTORS, DATASETS, PLANNERS, POLICIES)
 
 
 def missing_requirements(cls: type[Plugin]) -> list[str]:
