@@ -15,13 +15,16 @@ from abc import ABC, abstractmethod
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from enum import Enum
-from typing import Any, ClassVar, Literal
+from typing import TYPE_CHECKING, Any, ClassVar, Literal
 
 import numpy as np
 
 from .errors import HarnessError, ParameterError
 from .ledger import InformationLedger
 from .model import Cell, GridMap, Instance, Path, Provenance
+
+if TYPE_CHECKING:
+    from .models import Weights
 
 #: Words for each parameter type, in ``expected ...`` messages.
 _TYPE_WORDS = {bool: "true or false", int: "an integer", float: "a number", str: "a string"}
@@ -365,6 +368,8 @@ class Policy(Plugin):
 
     #: The view radius: an agent senses the ``(2r+1) x (2r+1)`` box around it.
     radius: ClassVar[int] = 4
+    #: The method's published checkpoint (``harness models``), if it has one.
+    weights: ClassVar[Weights | None] = None
 
     def __init__(self, **params: Any) -> None:
         self.params = resolve(f"policy {self.name}", self.parameters, params)
