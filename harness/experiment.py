@@ -15,8 +15,9 @@ from pathlib import Path
 from typing import Any
 
 from . import limits, plugins
+from .campaign import MeterSpec, meter_spec, meters, split_meter
 from .errors import HarnessError, ParameterError
-from .interfaces import Dataset, Solver
+from .interfaces import Dataset, Solver, parse_texts
 from .model import Instance
 from .results.store import RunKey
 from .selection import Selection, instances, parse_list
@@ -33,12 +34,26 @@ class InstanceBlock:
 
 
 @dataclass(frozen=True)
+class MeterRequest:
+    """A meter an experiment asks for: ``"fov"``, ``"fov:radius=5"`` (``texts``:
+    values as on the command line) or ``{name = "fov", radius = 5}`` (typed);
+    ``field`` names it in messages (``meters[1]``). Checked against the
+    registered meters when the runs are made (``jobs``)."""
+
+    name: str
+    params: dict[str, Any]
+    field: str
+    texts: bool = False
+
+
+@dataclass(frozen=True)
 class SolverEntry:
     solver: str
     label: str
     time_limit: float
     params: dict[str, Any] = field(default_factory=dict)
     max_agents: int | None = None  # larger instances are not run (the paper stops CBS early)
+    meters: tuple[MeterRequest, ...] = ()  # besides the experiment's
 
 
 @dataclass(frozen=True)
@@ -51,6 +66,7 @@ class Experiment:
     repetitions: int = 1
     memory_limit_mb: int | None = 8192
     description: str = ""
+    meters: tuple[MeterRequest, ...] = ()  # for every solver
 
 
 @dataclass(frozen=True)
@@ -65,15 +81,17 @@ class Job:
     memory_limit_mb: int | None
     seed: int
     label: str
+    #: Every meter of the run: always-on, the solver's and the experiment's (``campaign.meters``).
+    meters: tuple[MeterSpec, ...] = ()
 
 
 #: The most repetitions of each run, and instances generated per block.
 MAX_REPETITIONS = 10_000
 MAX_GENERATED = 100_000
 
-TOP = {"name", "description", "dataset", "repetitions", "memory_limit_mb", "instances", "solvers"}
+TOP = {"name", "description", "dataset", "repetitions", "memory_limit_mb", "instances", "solvers", "meters"}
 BLOCK = {"map", "agents", "scen_type", "scenarios", "generate", "seed"}
-SOLVER = {"solver", "label", "time_limit", "params", "max_agents"}
+SOLVER = {"solver", "label", "time_limit", "params", "max_agents", "meters"}
 
 
 def load(path: str | Path) -> Experiment:
@@ -104,6 +122,7 @@ def load(path: str | Path) -> Experiment:
         memory_limit_mb=memory,
         blocks=tuple(_block(where, b, f"instances[{i}].") for i, b in enumerate(blocks)),
         solvers=tuple(_solver(where, s, f"solvers[{i}].") for i, s in enumerate(solvers)),
+        meters=_meters(where, data, ""),
     )
     labels = [s.label for s in experiment.solvers]
     if len(set(labels)) != len(labels):
@@ -153,7 +172,33 @@ def _solver(where: _Where, data: Any, prefix: str) -> SolverEntry:
         limit,
         dict(params),
         where.integer(data, "max_agents", prefix, None, minimum=1),
+        _meters(where, data, prefix),
     )
+
+
+def _meters(where: _Where, data: dict[str, Any], prefix: str) -> tuple[MeterRequest, ...]:
+    """The ``meters`` list: names (``"fov"``, ``"fov:radius=5"``) or tables (``{name = "fov", radius = 5}``)."""
+    entries = data.get("meters", [])
+    if not isinstance(entries, list):
+        raise where.error(prefix + "meters", 'must be a list of meters like ["fov", {name = "fov", radius = 5}]')
+    requests = [_meter_request(where, entry, f"{prefix}meters[{i}]") for i, entry in enumerate(entries)]
+    names = [request.name for request in requests]
+    twice = next((name for name in names if names.count(name) > 1), None)
+    if twice is not None:
+        raise where.error(prefix + "meters", f"meter {twice} is given twice; give each meter once")
+    return tuple(requests)
+
+
+def _meter_request(where: _Where, entry: Any, name: str) -> MeterRequest:
+    if isinstance(entry, str):
+        try:
+            meter, texts = split_meter(entry)
+        except ValueError as error:
+            raise where.error(name, f"{entry!r}: {error}") from None
+        return MeterRequest(meter, texts, name, texts=True)
+    if isinstance(entry, dict) and isinstance(entry.get("name"), str):
+        return MeterRequest(entry["name"], {k: v for k, v in entry.items() if k != "name"}, name)
+    raise where.error(name, f'must be a meter name or a table like {{name = "fov", radius = 5}}, got {entry!r}')
 
 
 class _Where:
@@ -237,6 +282,7 @@ def jobs(experiment: Experiment, notify: Callable[[str], None] = lambda line: No
             raise HarnessError(f"{experiment.path}: {field}: {error.value!r}: expected {error.expected}") from None
         except HarnessError as error:
             raise HarnessError(f"{experiment.path}: solvers[{i}]: {error}") from None
+        metering = _job_meters(experiment, entry, solver_cls, i)
         for instance in chosen:
             if entry.max_agents is not None and instance.agents > entry.max_agents:
                 continue
@@ -260,6 +306,31 @@ def jobs(experiment: Experiment, notify: Callable[[str], None] = lambda line: No
                         experiment.memory_limit_mb,
                         seed,
                         entry.label,
+                        metering,
                     )
                 )
     return result
+
+
+def _job_meters(experiment: Experiment, entry: SolverEntry, solver_cls: type[Solver], i: int) -> tuple[MeterSpec, ...]:
+    """The meters of one solver entry's runs: the experiment's and the entry's
+    (whose parameters win) besides the always-on ones and the solver's."""
+    requested = {request.name: request for request in (*experiment.meters, *entry.meters)}
+    specs = [_meter(experiment.path, request) for request in requested.values()]
+    try:
+        return meters(solver_cls, specs)
+    except HarnessError as error:
+        raise HarnessError(f"{experiment.path}: solvers[{i}]: {error}") from None
+
+
+def _meter(path: Path, request: MeterRequest) -> MeterSpec:
+    """``request`` checked against the registered meter, or one line naming the field."""
+    try:
+        meter_cls = plugins.METERS.get(request.name)
+        given = parse_texts(meter_cls.parameters, request.params) if request.texts else request.params
+        return meter_spec(request.name, given)
+    except ParameterError as error:
+        shown = error.value if request.texts else repr(error.value)
+        raise HarnessError(f"{path}: {request.field}.{error.name}: {shown}: expected {error.expected}") from None
+    except HarnessError as error:
+        raise HarnessError(f"{path}: {request.field}: {error}") from None

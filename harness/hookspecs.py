@@ -34,8 +34,10 @@ def register_solvers(register: Callable[[type[Solver]], None]) -> None:
 def register_meters(register: Callable[[type[Meter]], None]) -> None:
     """Called once per run's metering.
 
-    Call ``register(MeterClass)`` for each ``harness.Meter`` subclass; every
-    registered meter measures every run and its figures are stored with it.
+    Call ``register(MeterClass)`` for each ``harness.Meter`` subclass. A meter
+    measures every run (its figures stored with it) unless it says
+    ``always = False``: then only the runs it is asked for (``--meter``, an
+    experiment's ``meters``, a solver's ``meters``).
     """
 
 

@@ -248,6 +248,9 @@ class Solver(Plugin):
     #: What the solver puts into ``context.stats``; ``harness plugins NAME``
     #: lists them and the results frame flattens them into ``stat.*`` columns.
     statistics: ClassVar[tuple[Statistic, ...]] = ()
+    #: Meters (by name) that measure every run of this solver besides the
+    #: always-on ones: learned methods ask for ``fov`` and ``messages``.
+    meters: ClassVar[tuple[str, ...]] = ()
 
     def __init__(self, **params: Any) -> None:
         self.params = resolve(f"solver {self.name}", self.parameters, params)
@@ -270,6 +273,9 @@ class Meter(Plugin):
     """
 
     figures: ClassVar[tuple[Statistic, ...]] = ()
+    #: True: measures every run. False: only the runs it is asked for
+    #: (``--meter``, an experiment's ``meters``, a solver's ``meters``).
+    always: ClassVar[bool] = True
 
     def __init__(self, **params: Any) -> None:
         self.params = resolve(f"meter {self.name}", self.parameters, params)

@@ -25,6 +25,7 @@ KIND_MEANINGS = {
     "constraint": "the cells and timesteps of the constraints on the recipient (CBS)",
     "fov": "what an agent senses around it",
     "message": "what one agent tells another",
+    "global": "what an agent reads beyond its view at test time (A* over the full map with others, central tie-breaks)",
 }
 #: The kinds of ``KIND_MEANINGS``.
 KNOWN_KINDS = tuple(KIND_MEANINGS)

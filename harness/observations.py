@@ -228,7 +228,7 @@ def path_channel(free: np.ndarray, paths: Sequence[np.ndarray], positions: np.nd
     outside = (np.abs(offset) > radius).any(axis=1)
     # Cells left out so far on each path: a running count restarted at each path's first cell.
     left_out = np.cumsum(outside)
-    before_path = (left_out - outside)[np.cumsum(lengths) - lengths]
+    before_path = np.append(left_out - outside, 0)[np.cumsum(lengths) - lengths]  # 0 for an empty path at the end
     shown = (left_out - np.repeat(before_path, lengths)) == 0
     views[owner[shown], offset[shown, 0] + radius, offset[shown, 1] + radius] = 1.0
     return views

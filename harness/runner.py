@@ -168,9 +168,14 @@ def _child(
     time_limit: float,
     memory_cap_bytes: int | None,
     seed: int,
+    environment: dict[str, str],
 ) -> None:
     """The run: contained, solved, cleaned up, reported; then the child ends its
-    process group with itself in it (whatever is left in it dies)."""
+    process group with itself in it (whatever is left in it dies). The child
+    takes the parent's environment as it is now (the fork server's is the one
+    from when it started: a data directory set since would not be seen)."""
+    os.environ.clear()
+    os.environ.update(environment)
     containment.contain()
     containment.capture_output(log)
     me = os.getpid()
@@ -286,7 +291,7 @@ def run_isolated(
     log_reader, log_writer = _context.Pipe(duplex=False)
     process = _context.Process(
         target=_child,
-        args=(sender, log_writer, solver_cls, params, instance, time_limit, cap, seed),
+        args=(sender, log_writer, solver_cls, params, instance, time_limit, cap, seed, dict(os.environ)),
         daemon=True,
     )
     log = containment.Tail()

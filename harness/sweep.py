@@ -18,7 +18,7 @@ from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from typing import Any
 
-from .campaign import record
+from .campaign import record, remeasure
 from .errors import HarnessError
 from .experiment import Job
 from .results.store import ResultStore
@@ -152,6 +152,8 @@ def run_sweep(jobs: Iterable[Job], store: ResultStore, backend: Backend, on_even
     for job in all_jobs:
         tally = progress.labels[job.label]
         existing = store.get(job.key)
+        if existing is not None:
+            existing = remeasure(store, existing, job.instance, job.meters)
         if existing is not None or job.key.digest in seen:
             tally.skipped += 1
             tally.done += 1
@@ -180,7 +182,7 @@ def run_sweep(jobs: Iterable[Job], store: ResultStore, backend: Backend, on_even
                     tally.lost += 1
                     on_event("lost", job, f"{type(error).__name__}: {error}", progress)
                     continue
-                row = record(store, job.key, job.solver_cls, job.memory_limit_mb, job.instance, result)
+                row = record(store, job.key, job.solver_cls, job.memory_limit_mb, job.instance, result, job.meters or None)
                 _count(tally, row["status"])
                 on_event("finished", job, row, progress)
         progress.running = 0

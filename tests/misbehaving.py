@@ -61,6 +61,17 @@ class Snoop(Solver):
         return SolverOutput("unsolved", message="loaded: " + ",".join(loaded))
 
 
+class Echo(Solver):
+    """Reports, as its message, ``HARNESS_TEST_ECHO`` as its child process sees it."""
+
+    name = "echo"
+
+    def solve(self, instance: Instance, context: SolveContext) -> SolverOutput:
+        import os
+
+        return SolverOutput("unsolved", message=os.environ.get("HARNESS_TEST_ECHO", "unset"))
+
+
 class Nameless(Solver):
     def solve(self, instance: Instance, context: SolveContext) -> SolverOutput:
         return SolverOutput("unsolved")

@@ -428,3 +428,12 @@ def test_observe_follower_and_goal_vector_equal_their_loops(seed: int) -> None:
         length = math.hypot(goal_row - row, goal_col - col)
         expected = [0.0, 0.0, 0.0] if length == 0 else [(goal_row - row) / length, (goal_col - col) / length, length]
         assert np.allclose(vector[i], expected)
+
+
+def test_path_channel_takes_an_empty_path_last() -> None:
+    free = np.ones((3, 3), dtype=bool)
+    positions = np.array([[1, 1], [0, 0]])
+    paths = [np.array([[1, 1], [1, 2]]), np.zeros((0, 2), dtype=np.int64)]
+    views = path_channel(free, paths, positions, 1)
+    assert views[0, 1, 2] == 1.0 and views[0, 1, 1] == 1.0
+    assert not (views[1] == 1.0).any()  # nothing painted for the agent without a path

@@ -160,3 +160,12 @@ def test_preload_names_the_harness_modules_the_parent_imported_but_none_holding_
     assert {"harness.campaign", "harness.results.store", "harness.plugins"} <= set(listed)
     assert "harness.results.summary" in listed
     assert not {"harness.results.frame", "harness.results.tables", "harness.holder", "pandas"} & set(listed)
+
+
+def test_a_run_sees_the_environment_as_it_is_when_the_run_starts(lab: Dataset, monkeypatch: pytest.MonkeyPatch) -> None:
+    from misbehaving import Echo
+
+    inst = lab.generated("lab-6x6", 2, 0)
+    run_isolated(Echo, {}, inst, 10.0, None)  # the fork server is running from here on
+    monkeypatch.setenv("HARNESS_TEST_ECHO", "set after the fork server started")
+    assert run_isolated(Echo, {}, inst, 10.0, None).error == "set after the fork server started"

@@ -147,7 +147,8 @@ def test_bad_choices_are_one_line(results: Path, tmp_path: Path) -> None:
     user_error(harness("table", str(tmp_path / "none.db")), f"{tmp_path / 'none.db'}: no such results file")
     user_error(harness("table", str(results), "--metrics", "SR,speed"),
                "--metrics: unknown metric 'speed' (known: SR, MS, SOC, runtime, IU, IU/agent, IU max, exposed max, "
-               "disclosures, and solver statistics: harness plugins NAME)")  # fmt: skip
+               "disclosures, FOV, FOV/agent, FOV/step, messages, messages/agent, global, global/agent, "
+               "and solver statistics: harness plugins NAME)")  # fmt: skip
     user_error(
         harness("table", str(results), "--solvers", "lacam"), "--solvers: lacam not in the results (there: cbs, icmapf)"
     )

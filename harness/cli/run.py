@@ -11,7 +11,7 @@ from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
 from .. import limits, plugins
-from ..campaign import run_all
+from ..campaign import meters, parse_meter, requested_once, run_all
 from ..errors import HarnessError
 from ..interfaces import parse_texts
 from ..limits import checked
@@ -54,6 +54,12 @@ def _params(pairs: tuple[str, ...]) -> dict[str, str]:
     "--memory-limit", type=int, default=4096, show_default=True, help="MB of address space per run (0: no cap)."
 )
 @click.option("--param", "param_pairs", multiple=True, help="Solver parameter KEY=VALUE; repeatable.")
+@click.option(
+    "--meter",
+    "meter_texts",
+    multiple=True,
+    help="Also measure with meter NAME, or NAME:KEY=VALUE,... with parameters (fov:radius=5); repeatable.",
+)
 @click.option("--out", default="results/harness.db", show_default=True, help="Results database.")
 @click.option("--force", is_flag=True, help="Rerun runs that are already recorded.")
 @click.option("--json", "as_json", is_flag=True, help="Print one JSON object per run instead of the table.")
@@ -69,6 +75,7 @@ def command(
     time_limit: float | None,
     memory_limit: int,
     param_pairs: tuple[str, ...],
+    meter_texts: tuple[str, ...],
     out: str,
     force: bool,
     as_json: bool,
@@ -94,12 +101,14 @@ def command(
     )
     given = parse_texts(solver_cls.parameters, _params(param_pairs))
     params = solver_cls(**given).params  # a bad parameter fails before anything is written
+    requested = requested_once([parse_meter(text) for text in meter_texts], "--meter")
+    meters(solver_cls, requested)  # and so does a meter the solver asks for that is not there
     check_writable(out)
     chosen = instances_of(source, selection, lambda line: click.echo(line, err=True))
     err = Console(stderr=True)
     with ResultStore(out) as store:
         with _Progress(err, len(chosen)) as progress:
-            rows = run_all(solver_cls, params, chosen, store, limit, memory, seed, force, progress.event)
+            rows = run_all(solver_cls, params, chosen, store, limit, memory, seed, force, progress.event, requested)
     if as_json:
         for row, reused in rows:
             click.echo(json.dumps(run_json(row, reused)))

@@ -23,7 +23,13 @@ def _split(text: str | None) -> list[str]:
     show_default=True,
     help="Any of SR, MS, SOC, runtime and the figures and statistics plugins declare (`harness plugins NAME`).",
 )
-@click.option("--relative-to", help="Show IU as N-times this method's IU (the paper's style).")
+@click.option(
+    "--relative-to",
+    help="Show IU as N× this method's IU in the same row (the paper's style): a method, a solver, or IC-MAPF.",
+)
+@click.option(
+    "--relative-metrics", help="The metrics --relative-to shows as multiples (default: IU), e.g. IU,FOV,messages."
+)
 @click.option("--spread", type=click.Choice(["std", "ci"]), help="Add the standard deviation or a 95 % CI half-width.")
 @click.option(
     "--compare", type=click.Choice(["paper"]), help="Put the IC-MAPF paper's Table 1 beside the measured values."
@@ -43,6 +49,7 @@ def command(
     solvers: str | None,
     metrics: str,
     relative_to: str | None,
+    relative_metrics: str | None,
     spread: str | None,
     compare: str | None,
     fmt: str,
@@ -63,6 +70,7 @@ def command(
         relative_to,
         spread,
         compare == "paper",
+        tuple(_split(relative_metrics)) if relative_metrics is not None else None,
     )
     if not table.rows:
         raise HarnessError(f"{results}: no runs of the chosen solvers")

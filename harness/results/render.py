@@ -2,6 +2,11 @@
 
 Every format shows the same numbers; the best value of each metric in a row is
 bold where the format has bold (rich, Markdown, LaTeX) and flagged in JSON.
+With ``--relative-to`` the chosen metrics (IU by default) of every other
+method are shown as the paper shows them, as multiples of the base method's
+value in the same row (``12.3×``; the base shows its own value; ``-`` where
+either is missing or the base's is 0), and so are the paper's numbers beside
+them; JSON gives the multiple as ``relative``.
 """
 
 from __future__ import annotations
@@ -35,11 +40,32 @@ def _number(table: Table, value: float | None, metric: str) -> str:
 
 
 def ratio(value: float) -> str:
-    """A relative value with three significant figures (``0.00162x``, ``23.4x``, ``2400x``)."""
-    return f"{value:.0f}x" if abs(value) >= 1000 else f"{value:#.3g}".rstrip(".") + "x"
+    """A relative value with three significant figures (``0.00162×``, ``23.4×``, ``2400×``)."""
+    return f"{value:.0f}×" if abs(value) >= 1000 else f"{value:#.3g}".rstrip(".") + "×"
+
+
+def relative(table: Table, row: tuple[str, ...], method: str, metric: str) -> float | None:
+    """``method``'s measured ``metric`` over the base method's in ``row``
+    (None where either is missing or the base's is 0)."""
+    measured = table.value(row, method, metric)
+    assert table.relative_to is not None
+    reference = table.value(row, table.relative_to, metric)
+    if measured is None or measured.mean is None or reference is None or not reference.mean:
+        return None
+    return measured.mean / reference.mean
+
+
+def _published_ratio(table: Table, row: tuple[str, ...], method: str, metric: str) -> float | None:
+    """The paper's value of ``metric`` for ``method`` over its value for the base, in ``row``."""
+    assert table.relative_to is not None
+    published = table.paper.get((row, method), {}).get(metric)
+    reference = table.paper.get((row, table.relative_to), {}).get(metric)
+    return None if published is None or not reference else published / reference
 
 
 def cell_text(table: Table, row: tuple[str, ...], method: str, metric: str, part: str, pm: str = "±") -> str:
+    if table.is_relative(method, metric):
+        return _relative_text(table, row, method, metric, part, pm)
     measured = table.value(row, method, metric)
     published = table.paper.get((row, method), {}).get(metric)
     if part == "paper":
@@ -50,18 +76,29 @@ def cell_text(table: Table, row: tuple[str, ...], method: str, metric: str, part
         return f"{measured.mean - published:+.{table.metric(metric).digits}f}"
     if measured is None or measured.mean is None:
         return "-"
-    if metric == "IU" and table.relative_to and method != table.relative_to:
-        reference = table.value(row, table.relative_to, "IU")
-        if reference is None or not reference.mean:
-            return "-"
-        text = ratio(measured.mean / reference.mean)
-        if table.spread and measured.spread is not None:
-            text += f" {pm} {ratio(measured.spread / reference.mean)}"  # in units of the reference, like the value
-        return text
     text = _number(table, measured.mean, metric)
     if table.spread and measured.spread is not None:
         text += f" {pm} {measured.spread:.{table.metric(metric).digits}f}"
     return text
+
+
+def _relative_text(table: Table, row: tuple[str, ...], method: str, metric: str, part: str, pm: str) -> str:
+    """A relative cell: the measured multiple (its spread in units of the
+    base's mean, like the value), the paper's multiple, or the two's difference."""
+    measured = relative(table, row, method, metric)
+    published = _published_ratio(table, row, method, metric)
+    if part == "paper":
+        return "-" if published is None else ratio(published)
+    if part == "diff":
+        if measured is None or published is None:
+            return "-"
+        return ("+" if measured >= published else "") + ratio(measured - published)
+    if measured is None:
+        return "-"
+    own, base = table.value(row, method, metric), table.value(row, str(table.relative_to), metric)
+    if table.spread and own is not None and own.spread is not None and base is not None and base.mean:
+        return f"{ratio(measured)} {pm} {ratio(own.spread / base.mean)}"
+    return ratio(measured)
 
 
 def _heading(table: Table, method: str, metric: str, part: str, arrows: bool = True) -> str:
@@ -147,9 +184,7 @@ def to_latex(table: Table, caption: str = "") -> str:
         cells = []
         for method, metric, part in cols:
             text = _latex_escape(cell_text(table, row, method, metric, part, pm="PLUSMINUS"))
-            text = text.replace("PLUSMINUS", r"$\pm$")
-            if metric == "IU" and part == "value":
-                text = text.replace("x", r"$\times$")
+            text = text.replace("PLUSMINUS", r"$\pm$").replace("×", r"$\times$")
             if part == "value" and method in table.best(row, metric) and text != "-":
                 text = rf"\textbf{{{text}}}"
             cells.append(text)
@@ -176,6 +211,8 @@ def to_json(table: Table) -> str:
                     "n": measured.n if measured else 0,
                     "best": method in table.best(row, metric),
                 }
+                if table.is_relative(method, metric):
+                    values[metric]["relative"] = relative(table, row, method, metric)
                 if table.paper and metric in PAPER_METRICS:
                     values[metric]["paper"] = table.paper.get((row, method), {}).get(metric)
             methods[method] = values
@@ -188,5 +225,6 @@ def to_json(table: Table) -> str:
         "higher_is_better": sorted(m.label for m in table.metrics if m.better is Better.HIGHER),
         "spread": table.spread,
         "relative_to": table.relative_to,
+        "relative": list(table.relative),
     }
     return json.dumps({**meta, "rows": rows}, indent=2) + "\n"

@@ -48,6 +48,8 @@ class Table:
     stats: pd.DataFrame
     paper: dict[tuple[tuple[str, ...], str], dict[str, float | None]] = field(default_factory=dict)
     relative_to: str | None = None
+    #: The metrics shown as multiples of ``relative_to``'s value in the same row (labels).
+    relative: tuple[str, ...] = ()
     spread: str | None = None
 
     @property
@@ -64,6 +66,10 @@ class Table:
             return None
         mean, spread, n = (_number(self.stats.at[key, (label, part)]) for part in ("mean", "spread", "n"))
         return Value(mean, spread, int(n or 0))
+
+    def is_relative(self, method: str, label: str) -> bool:
+        """Whether ``method``'s ``label`` is shown as a multiple of the base's (the base itself shows its value)."""
+        return self.relative_to is not None and label in self.relative and method != self.relative_to
 
     def best(self, row: tuple[str, ...], label: str) -> set[str]:
         """Methods with the best value of ``label`` in ``row`` (ties all count)."""
@@ -139,23 +145,63 @@ def build(
     relative_to: str | None = None,
     spread: str | None = None,
     compare_paper: bool = False,
+    relative: tuple[str, ...] | None = None,
 ) -> Table:
-    """The table of ``frame`` (``read_results``), its choices checked first."""
+    """The table of ``frame`` (``read_results``), its choices checked first.
+    ``relative_to`` (a method, a solver with one configuration here, or a
+    paper column name) is the base the ``relative`` metrics (default: IU, when
+    shown) are given as multiples of."""
     if frame.empty:
         raise HarnessError("the results file holds no runs yet")
     _check_choices(by, spread)
     chosen = tuple(metric(label) for label in metrics)
+    if relative is not None and relative_to is None:
+        raise HarnessError("--relative-metrics needs --relative-to, the method the metrics are multiples of")
+    shown_relative = _relative_metrics(chosen, relative)
     methods = _methods(frame, solvers)
-    if relative_to is not None and relative_to not in methods:
-        raise HarnessError(f"--relative-to {relative_to}: not a method in the table ({', '.join(methods)})")
     ranges = parse_groups(groups)
     labelled = _with_row_labels(frame[frame["method"].isin(methods)], by, ranges)
     stats = aggregate(labelled, [*by, "method"], chosen, spread)
     rows = sorted({key[:-1] for key in stats.index}, key=lambda row: tuple(_sort_key(v) for v in row))
-    table = Table(by, chosen, methods, rows, stats, relative_to=relative_to, spread=spread)
+    table = Table(by, chosen, methods, rows, stats, spread=spread)
     if compare_paper:
         _attach_paper(table, frame, ranges)
+    if relative_to is not None:
+        table.relative_to, table.relative = base_method(table.methods, relative_to), shown_relative
     return table
+
+
+def _relative_metrics(chosen: tuple[Metric, ...], given: tuple[str, ...] | None) -> tuple[str, ...]:
+    """The labels of the metrics to show relative to the base: ``given`` (each
+    must be among the table's), or IU where the table shows it."""
+    labels = [m.label for m in chosen]
+    if given is None:
+        return ("IU",) if "IU" in labels else ()
+    found = []
+    for label in given:
+        wanted = metric(label).label
+        if wanted not in labels:
+            raise HarnessError(f"--relative-metrics {label}: not a metric of the table ({', '.join(labels)})")
+        found.append(wanted)
+    return tuple(found)
+
+
+def base_method(methods: list[str], given: str) -> str:
+    """The method ``--relative-to`` names: one of the table's methods, a solver
+    whose runs here are one method (``icmapf`` for ``icmapf[tiers=static]``),
+    or a paper column name (``IC-MAPF``); one line when none or several match."""
+    if given in methods:
+        return given
+    papers = {label.lower(): solver for solver, label in PAPER_METHODS.items()}
+    for solver in (given, papers.get(given.lower())):
+        matching = [m for m in methods if m.split("[")[0] == solver]
+        if len(matching) == 1:
+            return matching[0]
+        if matching:
+            raise HarnessError(
+                f"--relative-to {given}: {solver} has several configurations here; name one of {', '.join(matching)}"
+            )
+    raise HarnessError(f"--relative-to {given}: not a method in the table ({', '.join(methods)})")
 
 
 def _check_choices(by: tuple[str, ...], spread: str | None) -> None:
