@@ -182,7 +182,9 @@ def run_sweep(jobs: Iterable[Job], store: ResultStore, backend: Backend, on_even
                     tally.lost += 1
                     on_event("lost", job, f"{type(error).__name__}: {error}", progress)
                     continue
-                row = record(store, job.key, job.solver_cls, job.memory_limit_mb, job.instance, result, job.meters or None)
+                row = record(
+                    store, job.key, job.solver_cls, job.memory_limit_mb, job.instance, result, job.meters or None
+                )
                 _count(tally, row["status"])
                 on_event("finished", job, row, progress)
         progress.running = 0

@@ -48,7 +48,7 @@ def test_generated_instances_on_the_builtin_dataset(tmp_path: Path) -> None:
 @pytest.mark.parametrize(
     "args, line",
     [
-        (["--solver", "nope"], "unknown solver 'nope' (available: cbs, icmapf, pp)"),
+        (["--solver", "nope"], "unknown solver 'nope' (available: cbs, dcc, dhc, eph, follower-lite, fov-astar, icmapf, pp, scrimp)"),
         (
             ["--solver", "pp", "--map", "nowhere"],
             "unknown map 'nowhere' in dataset movingai (available: den312d, "

@@ -64,7 +64,7 @@ class CountingMeter(Meter):
 
 def test_register_meters(registered, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
     registered(SimpleNamespace(register_meters=hookimpl(lambda register: register(CountingMeter))), "moves")
-    assert set(plugins.METERS.all()) == {"ledger", "moves"}
+    assert set(plugins.METERS.all()) == {"ledger", "moves", "fov", "messages", "global"}
     result = CliRunner().invoke(build(), ["run", "--solver", "pp", "--dataset", "builtin", "--map", "corridor-9x3",
                                           "--agents", "2", "--out", str(tmp_path / "r.db")])  # fmt: skip
     assert result.exit_code == 0
@@ -136,6 +136,38 @@ def test_register_planners(registered) -> None:  # type: ignore[no-untyped-def]
     assert output.status == "solved" and [(c.start, c.target) for c in calls] == [((0, 0), (0, 4))]
 
 
+def test_register_policies(registered) -> None:  # type: ignore[no-untyped-def]
+    import numpy as np
+
+    from harness import Policy
+    from harness.rollout import Action, RolloutSolver
+    from harness.testing import grid, instance, solve
+
+    class Eastward(Policy):
+        """Every agent moves right."""
+
+        name = "east"
+
+        def act(self, state, ledger):  # type: ignore[no-untyped-def]
+            return np.full(len(state.positions), int(Action.RIGHT))
+
+    class EastwardSolver(RolloutSolver):
+        name = "eastward"
+        policy = Eastward
+
+    def register_solvers(register):  # type: ignore[no-untyped-def]
+        register(EastwardSolver)
+
+    hooks = SimpleNamespace(register_policies=hookimpl(lambda register: register(Eastward)),
+                            register_solvers=hookimpl(register_solvers))  # fmt: skip
+    registered(hooks, "eastward")
+    assert plugins.POLICIES.get("east") is Eastward and plugins.SOLVERS.get("eastward") is EastwardSolver
+    result = CliRunner().invoke(build(), ["plugins", "east"])
+    assert result.exit_code == 0 and result.stdout.startswith("policy east: Every agent moves right.")
+    output = solve(EastwardSolver, instance(grid("...."), [(0, 0), (0, 1)], [(0, 2), (0, 3)])).output
+    assert output.status == "solved" and output.paths == [[(0, 0), (0, 1), (0, 2)], [(0, 1), (0, 2), (0, 3)]]
+
+
 def test_register_commands(registered) -> None:  # type: ignore[no-untyped-def]
     def register_commands(cli: click.Group) -> None:
         @cli.command("hello")
@@ -176,12 +208,12 @@ def test_a_misspelt_hook_fails_loudly() -> None:
 
 def test_missing_optional_dependency_makes_a_solver_unavailable(registered) -> None:  # type: ignore[no-untyped-def]
     class NeedsTorch(misbehaving.Chaos):
-        name = "learned"
+        name = "made-up-learned"
         requires = ("surely_not_installed_torch",)
 
-    registered(SimpleNamespace(register_solvers=hookimpl(lambda register: register(NeedsTorch))), "learned")
-    with pytest.raises(HarnessError, match="solver learned is unavailable: needs surely_not_installed_torch"):
-        plugins.SOLVERS.get("learned")
+    registered(SimpleNamespace(register_solvers=hookimpl(lambda register: register(NeedsTorch))), "made-up")
+    with pytest.raises(HarnessError, match="solver made-up-learned is unavailable: needs surely_not_installed_torch"):
+        plugins.SOLVERS.get("made-up-learned")
     assert plugins.SOLVERS.get("pp").name == "pp"  # everything else keeps working
 
 
@@ -220,7 +252,7 @@ def test_external_plugins_load_by_entry_point_and_the_variable_selects(tmp_path:
     assert everything["fake"]["provides"] == ["solver fake"] and everything["fake"]["hooks"] == ["register_solvers"]
     assert everything["broken"]["status"] == "unavailable: No module named 'surely_not_installed_torch'"
     assert everything["pp"]["builtin"] is True and everything["pp"]["provides"] == ["solver pp"]
-    builtin = {"pp", "icmapf", "cbs", "movingai", "ledger", "dry-run"}
+    builtin = {"pp", "icmapf", "cbs", "movingai", "ledger", "dry-run", "learned", "sensing", "decentral"}
     assert set(_plugins_json(tmp_path, "")) == builtin
     assert set(_plugins_json(tmp_path, "fake")) == builtin | {"fake"}
 
@@ -260,7 +292,7 @@ def test_plugins_that_fail_to_load_are_listed_and_every_other_command_works(tmp_
     out = tmp_path / "r.db"
     ran = harness_cli("run", "--solver", "pp", "--dataset", "builtin", "--agents", "2", "--out", str(out), "--json")
     assert ran.returncode == 0 and json.loads(ran.stdout)["status"] == "solved", ran.stderr
-    missing = harness_cli("run", "--solver", "learned", "--dataset", "builtin", "--out", str(out))
+    missing = harness_cli("run", "--solver", "made-up-learned", "--dataset", "builtin", "--out", str(out))
     assert missing.returncode == 2 and "Traceback" not in missing.stderr
     assert missing.stderr.strip().endswith("failed to load: exploding, faulty, noisy, typo (see `harness plugins`)")
 
@@ -303,7 +335,7 @@ HOOKS = [name for name, f in inspect.getmembers(hookspecs, inspect.isfunction) i
 def test_every_hook_has_a_test_named_after_it() -> None:
     tests = (ROOT / "tests" / "test_plugins.py").read_text()
     assert HOOKS == ["register_commands", "register_datasets", "register_executors", "register_meters",
-                     "register_planners", "register_solvers"]  # fmt: skip
+                     "register_planners", "register_policies", "register_solvers"]  # fmt: skip
     for hook in HOOKS:
         assert f"def test_{hook}(" in tests
 

@@ -57,7 +57,7 @@ from harness.ledger import InformationLedger
 from harness.model import GridMap
 from harness.models import FOLLOWER_LITE, ResolvedWeights, check_state_dict, load_state_dict, resolve_weights
 from harness.observations import observe_follower
-from harness.rollout import Action, RolloutSolver
+from harness.rollout import Action, Collisions, RolloutSolver
 from harness.search import distance_table
 
 if TYPE_CHECKING:
@@ -268,6 +268,9 @@ class FollowerLiteSolver(RolloutSolver):
     name = "follower-lite"
     version = __version__
     policy = FollowerLite
+    #: pogema's soft collisions, the closest to the environment it was trained in
+    #: (under send-back, two agents heading for one cell repeat it forever).
+    collision_rule = Collisions.LOWEST_INDEX
     statistics = (
         *RolloutSolver.statistics,
         Statistic("weights_sha256", "SHA-256 of the checkpoint the run loaded"),
