@@ -19,11 +19,11 @@ from harness.errors import HarnessError
 from harness.hookspecs import hookimpl
 from harness.interfaces import Policy
 from harness.models import Weights
-from harness.testing.fixtures import harness, user_error
+from harness.testing.fixtures import MODELS, harness, user_error
 
 torch = pytest.importorskip("torch")
 
-MIRROR = Path(__file__).resolve().parents[2] / "shared" / "models" / "follower-lite"
+MIRROR = MODELS / "follower-lite"
 CHECKPOINT = MIRROR / "checkpoint_000001248_20447232.pth"
 FOLLOWER = models.FOLLOWER_LITE
 

@@ -28,9 +28,13 @@ os.environ["HARNESS_DATA_DIR"] = _CACHE
 
 ROOT = Path(__file__).resolve().parents[2]
 MIRROR = Path(os.environ.get("HARNESS_TEST_MIRROR", ROOT.parent / "shared" / "datasets" / "movingai")).resolve()
+#: Published model weights laid out as their sources publish them (``HARNESS_TEST_MODELS``, default
+#: ``../shared/models`` beside the checkout): tests fetch them through ``harness models fetch --from``.
+MODELS = Path(os.environ.get("HARNESS_TEST_MODELS", ROOT.parent / "shared" / "models")).resolve()
 os.environ["HARNESS_MOVINGAI_URL"] = MIRROR.as_uri()
 
 __all__ = [
+    "MODELS",
     "data_dir",
     "harness",
     "kill_after_finished",

@@ -24,11 +24,11 @@ from harness.interfaces import RolloutState, SolveContext  # noqa: E402
 from harness.ledger import InformationLedger  # noqa: E402
 from harness.rollout import Action, rollout  # noqa: E402
 from harness.testing import grid, instance, solve, solver_checks  # noqa: E402
-from harness.testing.fixtures import harness, user_error  # noqa: E402
+from harness.testing.fixtures import MODELS, harness, user_error  # noqa: E402
 from harness_learned.follower import FollowerLite, FollowerLiteSolver, plan, static_costs  # noqa: E402
 from harness_learned.nets.follower import FollowerLiteNet  # noqa: E402
 
-MIRROR = Path(__file__).resolve().parents[4] / "shared" / "models" / "follower-lite"
+MIRROR = MODELS / "follower-lite"
 CHECKPOINT = MIRROR / "checkpoint_000001248_20447232.pth"
 ONNX = MIRROR / "follower-lite.onnx"
 WEIGHTS = {"weights": str(CHECKPOINT)}
