@@ -11,9 +11,12 @@ DHC and SCRIMP run with random weights of the published shapes (speed does not
 depend on the values); Follower-lite with its published weights.
 
 ``compare``: Follower-lite, the weight-free ``fov-astar`` baseline and IC-MAPF
-on MovingAI random-32-32-20 and den312d scenarios, through the harness's own
+on MovingAI random-32-32-20 scenarios and as many seeded den312d instances
+(the mirror has no den312d scenario files), through the harness's own
 isolated runs into a temporary store, metered by ``fov`` (radius 4) along every
-method's paths: success rate, makespan, sum of costs, IU and FOV IU per row.
+method's paths: success rate, and over solved runs makespan, sum of costs, IU
+(the run's own ledger: what the method sensed with its own view, plus messages)
+and FOV IU (the ``fov`` meter, the same 9x9 view for every method).
 Follower-lite's weights are fetched through ``harness models fetch`` from
 ``HARNESS_FOLLOWER_URL`` (default: the mirror beside the checkout).
 """
@@ -108,7 +111,7 @@ def speed(agents: int, steps: int) -> list[str]:
 
 def compare(scens: str, agents: str, time_limit: float) -> list[str]:
     from harness import plugins
-    from harness.campaign import run_all
+    from harness.campaign import parse_meter, run_all
     from harness.results.frame import frame
     from harness.results.store import ResultStore
     from harness.selection import Selection, instances, parse_list
@@ -118,22 +121,26 @@ def compare(scens: str, agents: str, time_limit: float) -> list[str]:
     lines = []
     with tempfile.TemporaryDirectory() as folder, ResultStore(Path(folder) / "r.db") as store:
         for map_name in ("random-32-32-20", "den312d"):
-            selection = Selection([map_name], parse_list("--agents", agents), "random", parse_list("--scen", scens))
+            numbers = parse_list("--scen", scens)
+            if dataset.scenarios(map_name, "random"):
+                selection = Selection([map_name], parse_list("--agents", agents), "random", numbers)
+            else:  # the mirror has no den312d scenarios: as many seeded instances (seeds 1, 2, ...)
+                selection = Selection([map_name], parse_list("--agents", agents), "random", None, len(numbers), 1)
             chosen = instances(dataset, selection, lambda line: None)
             for solver in ("follower-lite", "fov-astar", "icmapf"):
                 solver_cls = plugins.SOLVERS.get(solver)
                 params = solver_cls().params
-                run_all(solver_cls, params, chosen, store, time_limit, 8192, meters=("fov",))
+                run_all(solver_cls, params, chosen, store, time_limit, 8192, requested=(parse_meter("fov"),))
         runs = frame(store.runs())
-    summary = runs.groupby(["map", "agents", "solver"]).agg(
-        success=("solved", "mean"),
+    keys = ["map", "agents", "solver"]
+    success = runs.groupby(keys).agg(success=("solved", "mean"), runs=("solved", "size"))
+    solved = runs[runs.solved].groupby(keys).agg(  # MS, SOC and IU over solved runs, as the paper's tables
         makespan=("makespan", "mean"),
         soc=("sum_of_costs", "mean"),
         iu=("information_units", "mean"),
         fov_iu=("fov_iu", "mean"),
-        runs=("solved", "size"),
     )
-    lines.append(summary.to_string(float_format=lambda v: f"{v:.1f}"))
+    lines.append(success.join(solved).to_string(float_format=lambda v: f"{v:.1f}"))
     return lines
 
 
