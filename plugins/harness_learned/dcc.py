@@ -17,10 +17,10 @@ their own action is unused). The hidden state after both rounds is carried to
 the next step. The greedy action is the arg-max Q (first on a tie), in the
 method's order up, down, left, right, stay, mapped to ``harness.rollout.Action``.
 
-``NetworkPolicy`` and ``NetworkSolver`` are shared with DHC and EPH: weights
-(``--param weights=PATH``, else the copy ``harness models fetch NAME``
-stored: without either a run is refused in one line), the device, and the
-weights' SHA-256 in every result. torch is imported only when a network is
+``NetworkPolicy`` is shared with DHC and EPH: weights (``--param
+weights=PATH``, else the copy ``harness models fetch NAME`` stored: without
+either a run is refused in one line) and the device; their solvers are
+``CheckpointSolver``s (the weights' SHA-256 in every result). torch is imported only when a network is
 loaded, so without it the plugin is listed as unavailable, not broken.
 """
 
@@ -32,11 +32,13 @@ import numpy as np
 
 from harness import Instance, Parameter
 from harness.errors import HarnessError
-from harness.interfaces import Policy, RolloutState, SolveContext, SolverOutput, Statistic
+from harness.interfaces import Policy, RolloutState
 from harness.ledger import InformationLedger
 from harness.models import DCC, ResolvedWeights, Weights, check_state_dict, load_state_dict, resolve_weights
 from harness.observations import neighbours_in_view, observe_dcc
-from harness.rollout import Action, RolloutSolver
+from harness.rollout import Action
+
+from .checkpoint import CheckpointSolver
 
 if TYPE_CHECKING:
     import torch
@@ -54,7 +56,7 @@ VIEW_RADIUS = 4
 NETWORK_PARAMETERS = {
     "weights": Parameter("", "checkpoint file (empty: the copy `harness models fetch NAME` stored)"),
     "device": Parameter(
-        "cpu", "where the network runs: cpu, cuda, or auto (cuda when present)", choices=("cpu", "cuda", "auto")
+        "auto", "where the network runs: auto (cuda when present), cpu or cuda", choices=("auto", "cpu", "cuda")
     ),
 }
 
@@ -175,25 +177,7 @@ class DCCPolicy(NetworkPolicy):
         return requests
 
 
-class NetworkSolver(RolloutSolver):
-    """A rollout solver of a ``NetworkPolicy``: adds the weights' SHA-256 and
-    origin to every result's statistics."""
-
-    statistics: ClassVar[tuple[Statistic, ...]] = (
-        *RolloutSolver.statistics,
-        Statistic("weights_sha256", "SHA-256 of the checkpoint the run loaded"),
-        Statistic("weights_origin", "where the checkpoint came from: fetched, or param (--param weights=PATH)"),
-    )
-
-    def solve(self, instance: Instance, context: SolveContext) -> SolverOutput:
-        output = super().solve(instance, context)
-        policy = self.policy
-        assert issubclass(policy, NetworkPolicy)
-        context.stats.update(resolve_weights(policy.weights, self.params["weights"]).stats())
-        return output
-
-
-class DCCSolver(NetworkSolver):
+class DCCSolver(CheckpointSolver):
     """``dcc`` as a solver: the policy run by the rollout engine."""
 
     name = "dcc"

@@ -25,7 +25,8 @@ from harness.ledger import InformationLedger
 from harness.models import DHC
 from harness.observations import neighbours_in_view
 
-from .dcc import VIEW_RADIUS, NetworkPolicy, NetworkSolver, disclose_messages
+from .checkpoint import CheckpointSolver
+from .dcc import VIEW_RADIUS, NetworkPolicy, disclose_messages
 
 if TYPE_CHECKING:
     import torch
@@ -78,7 +79,7 @@ class DHCPolicy(NetworkPolicy):
         return self.net.q_values(self.hidden)
 
 
-class DHCSolver(NetworkSolver):
+class DHCSolver(CheckpointSolver):
     """``dhc`` as a solver: the policy run by the rollout engine."""
 
     name = "dhc"

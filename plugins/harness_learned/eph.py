@@ -47,7 +47,8 @@ from harness.models import EPH, resolve_weights
 from harness.rollout import DELTAS, Collisions, Rollout, rollout, step_limit
 from harness.search import DeadlineExceeded, astar
 
-from .dcc import METHOD_ACTIONS, NETWORK_PARAMETERS, VIEW_RADIUS, DCCPolicy, NetworkSolver
+from .checkpoint import CheckpointSolver
+from .dcc import METHOD_ACTIONS, NETWORK_PARAMETERS, VIEW_RADIUS, DCCPolicy
 
 if TYPE_CHECKING:
     import torch
@@ -215,7 +216,7 @@ class EPHPolicy(DCCPolicy):
         return chosen
 
 
-class EPHSolver(NetworkSolver):
+class EPHSolver(CheckpointSolver):
     """``eph`` as a solver: the policy run by the rollout engine, once per
     ensemble member (see the module docstring)."""
 
@@ -223,7 +224,7 @@ class EPHSolver(NetworkSolver):
     version = __version__
     policy = EPHPolicy
     statistics = (
-        *NetworkSolver.statistics,
+        *CheckpointSolver.statistics,
         Statistic("ensemble_member", "which ensemble configuration gave the result (0: the given parameters)"),
     )
 

@@ -52,13 +52,15 @@ import numpy as np
 
 from harness import Instance, Parameter
 from harness.errors import HarnessError
-from harness.interfaces import Policy, RolloutState, SolveContext, SolverOutput, Statistic
+from harness.interfaces import Policy, RolloutState
 from harness.ledger import InformationLedger
 from harness.model import GridMap
 from harness.models import FOLLOWER_LITE, ResolvedWeights, check_state_dict, load_state_dict, resolve_weights
 from harness.observations import observe_follower
-from harness.rollout import Action, Collisions, RolloutSolver
+from harness.rollout import Action, Collisions
 from harness.search import distance_table
+
+from .checkpoint import CheckpointSolver
 
 if TYPE_CHECKING:
     import torch
@@ -261,7 +263,7 @@ def _network(checkpoint: ResolvedWeights) -> FollowerLiteNet:
     return net.eval()
 
 
-class FollowerLiteSolver(RolloutSolver):
+class FollowerLiteSolver(CheckpointSolver):
     """``follower-lite`` as a solver: the policy run by the rollout engine; the
     checkpoint's SHA-256 and origin go into every result's statistics."""
 
@@ -271,12 +273,3 @@ class FollowerLiteSolver(RolloutSolver):
     #: pogema's soft collisions, the closest to the environment it was trained in
     #: (under send-back, two agents heading for one cell repeat it forever).
     collision_rule = Collisions.LOWEST_INDEX
-    statistics = (
-        *RolloutSolver.statistics,
-        Statistic("weights_sha256", "SHA-256 of the checkpoint the run loaded"),
-        Statistic("weights_origin", "where the checkpoint came from: param (--param weights) or fetched"),
-    )
-
-    def solve(self, instance: Instance, context: SolveContext) -> SolverOutput:
-        context.stats.update(resolve_weights(FOLLOWER_LITE, self.params["weights"]).stats())
-        return super().solve(instance, context)

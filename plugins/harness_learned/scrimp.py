@@ -45,13 +45,15 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from harness import Instance, Parameter, SolveContext, SolverOutput, Statistic
+from harness import Instance, Parameter
 from harness.errors import HarnessError
 from harness.interfaces import Policy, RolloutState
 from harness.ledger import InformationLedger
 from harness.models import SCRIMP, check_state_dict, load_state_dict, resolve_weights
 from harness.observations import goal_vector, observe_scrimp
-from harness.rollout import DELTAS, Action, RolloutSolver, step
+from harness.rollout import DELTAS, Action, step
+
+from .checkpoint import CheckpointSolver
 
 if TYPE_CHECKING:
     import torch
@@ -253,19 +255,10 @@ def _network(path: str, sha256: str, device: str) -> ScrimpNet:
     return net.eval().to(device)
 
 
-class ScrimpSolver(RolloutSolver):
+class ScrimpSolver(CheckpointSolver):
     """``scrimp`` as a solver: the policy run by the rollout engine; the
     checkpoint's SHA-256 and origin are stored with every result."""
 
     name = "scrimp"
     version = __version__
     policy = Scrimp
-    statistics = (
-        *RolloutSolver.statistics,
-        Statistic("weights_sha256", "SHA-256 of the checkpoint the run loaded"),
-        Statistic("weights_origin", "where the checkpoint came from: param (--param weights=PATH) or fetched"),
-    )
-
-    def solve(self, instance: Instance, context: SolveContext) -> SolverOutput:
-        context.stats.update(resolve_weights(SCRIMP, self.params["weights"]).stats())
-        return super().solve(instance, context)
