@@ -100,8 +100,8 @@ def speed(agents: int, steps: int) -> list[str]:
     lines = [f"agents: {agents}, steps per timing: {steps}, torch {torch.__version__}, threads 1, CPU"]
     with torch.inference_mode():
         for name, (batched, single) in _networks(agents).items():
-            together = _rate(agents, steps, lambda: batched(0))
-            looped = _rate(agents, max(1, steps // 4), lambda: [single(i) for i in range(agents)])
+            together = _rate(agents, steps, lambda batched=batched: batched(0))
+            looped = _rate(agents, max(1, steps // 4), lambda single=single: [single(i) for i in range(agents)])
             lines.append(
                 f"{name}: batched {together:,.0f} agent-steps/s, per-agent loop {looped:,.0f} "
                 f"agent-steps/s, ratio {together / looped:.1f}x"
@@ -111,7 +111,8 @@ def speed(agents: int, steps: int) -> list[str]:
 
 def compare(scens: str, agents: str, time_limit: float) -> list[str]:
     from harness import plugins
-    from harness.campaign import parse_meter, run_all
+    from harness.campaign import run_all
+    from harness.metering import parse_meter
     from harness.results.frame import frame
     from harness.results.store import ResultStore
     from harness.selection import Selection, instances, parse_list

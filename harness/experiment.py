@@ -15,9 +15,9 @@ from pathlib import Path
 from typing import Any
 
 from . import limits, plugins
-from .campaign import MeterSpec, meter_spec, meters, split_meter
 from .errors import HarnessError, ParameterError
 from .interfaces import Dataset, Solver, parse_texts
+from .metering import MeterSpec, meter_spec, meters, split_meter
 from .model import Instance
 from .results.store import RunKey
 from .selection import Selection, instances, parse_list
@@ -81,7 +81,7 @@ class Job:
     memory_limit_mb: int | None
     seed: int
     label: str
-    #: Every meter of the run: always-on, the solver's and the experiment's (``campaign.meters``).
+    #: Every meter of the run: always-on, the solver's and the experiment's (``metering.meters``).
     meters: tuple[MeterSpec, ...] = ()
 
 

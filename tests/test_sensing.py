@@ -16,9 +16,10 @@ import pytest
 
 import harness_sensing
 from harness import hookimpl, plugins
-from harness.campaign import meter_spec, meters, remeasure
+from harness.campaign import remeasure
 from harness.errors import HarnessError
 from harness.experiment import jobs, load
+from harness.metering import meter_spec, meters
 from harness.model import Provenance
 from harness.results.store import ResultStore, RunKey, unpack_paths
 from harness.runner import RunResult

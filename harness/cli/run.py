@@ -11,10 +11,11 @@ from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
 from .. import limits, plugins
-from ..campaign import meters, parse_meter, requested_once, run_all
+from ..campaign import run_all
 from ..errors import HarnessError
 from ..interfaces import parse_texts
 from ..limits import checked
+from ..metering import meters, parse_meter, requested_once
 from ..model import Instance
 from ..results.files import check_writable
 from ..results.store import ResultStore

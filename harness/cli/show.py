@@ -9,8 +9,8 @@ from pathlib import Path
 
 import click
 
-from ..campaign import METER_ERRORS
 from ..errors import HarnessError
+from ..metering import METER_ERRORS
 from ..results.animate import alerts, gif, svg
 from ..results.stored import StoredRun, open_results, select
 from .output import check_file, write_file

@@ -333,6 +333,26 @@ class ResultStore:
             )
             self.db.execute(f"INSERT INTO runs ({quoted}) VALUES ({marks})", [values[n] for n in names])
 
+    def update_metrics(self, run_id: int, metrics: dict[str, Any], declared: tuple[Statistic, ...]) -> sqlite3.Row:
+        """Write a recorded run's new metrics and figure columns in one
+        transaction (a meter measured it again); the updated row."""
+        columns = figure_columns(declared)
+        values = {"metrics": json.dumps(metrics, sort_keys=True, default=str), **rows.figure_values(metrics, columns)}
+        try:
+            with self.db:
+                self.db.execute("BEGIN IMMEDIATE")
+                present = set(self.columns())
+                for name in columns:
+                    if name not in present:
+                        self.db.execute(f'ALTER TABLE runs ADD COLUMN "{name}"')
+                assignments = ", ".join(f'"{name}" = ?' for name in values)
+                self.db.execute(f"UPDATE runs SET {assignments} WHERE id = ?", [*values.values(), run_id])
+            updated = self.run(run_id)
+        except sqlite3.Error as error:
+            raise HarnessError(f"{self.path}: cannot store the new figures of run {run_id}: {error}") from None
+        assert updated is not None
+        return updated
+
     def runs(self) -> Iterator[sqlite3.Row]:
         """Every row, by id; core columns the store lacks read as NULL."""
         absent = "".join(f', NULL AS "{name}"' for name in self._absent)
