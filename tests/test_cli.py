@@ -57,7 +57,7 @@ def test_generated_instances_on_the_builtin_dataset(tmp_path: Path) -> None:
         (["--solver", "pp", "--agents", "10:x"], "--agents '10:x': expected a list like 10,20,30 or 10:100:10"),
         (["--solver", "pp", "--param", "colour=red"], "solver pp: unknown parameter 'colour' (known: order, restarts)"),
         (["--solver", "pp", "--param", "restarts=many"], "--param restarts=many: expected an integer of at least 0"),
-        (["--solver", "pp", "--dataset", "nope"], "unknown dataset 'nope' (available: builtin, movingai)"),
+        (["--solver", "pp", "--dataset", "nope"], "unknown dataset 'nope' (available: builtin, lab, movingai)"),
         (
             ["--solver", "pp", "--map", "den312d", "--scen", "1"],
             "map den312d has no random scenario 1 (available: none: use --instances N --seed S)",
@@ -247,3 +247,11 @@ def test_the_readme_main_job_defaults(movingai, tmp_path: Path) -> None:  # type
     runs = [json.loads(line) for line in result.stdout.splitlines()]
     assert [(r["map"], r["scen"], r["agents"], r["time_limit"]) for r in runs] == [
         ("random-32-32-20", 1, n, 60.0) for n in (10, 20, 30)]  # fmt: skip
+
+
+def test_a_table_of_runs_none_of_which_solved_shows_dashes(tmp_path: Path) -> None:
+    result = harness("run", "--solver", "pp", "--dataset", "builtin", "--agents", "2", "--time-limit", "0.000001",
+                     "--out", str(tmp_path / "r.db"))  # fmt: skip
+    assert result.exit_code == 0, result.output
+    row = next(line for line in result.stdout.splitlines() if "lab-6x6" in line)
+    assert [cell.strip() for cell in row.strip("│ ").split("│")][3:7] == ["0.0", "-", "-", "-"]

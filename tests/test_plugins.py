@@ -79,7 +79,7 @@ def test_register_meters(registered, tmp_path: Path) -> None:  # type: ignore[no
 def test_register_executors() -> None:
     executor = plugins.EXECUTORS.get("dry-run")
     assert executor.name == "dry-run"
-    with pytest.raises(HarnessError, match=r"unknown executor 'robots' \(available: dry-run\)"):
+    with pytest.raises(HarnessError, match=r"unknown executor 'robots' \(available: dry-run, turtlebot4\)"):
         plugins.EXECUTORS.get("robots")
 
 
@@ -252,7 +252,7 @@ def test_external_plugins_load_by_entry_point_and_the_variable_selects(tmp_path:
     assert everything["fake"]["provides"] == ["solver fake"] and everything["fake"]["hooks"] == ["register_solvers"]
     assert everything["broken"]["status"] == "unavailable: No module named 'surely_not_installed_torch'"
     assert everything["pp"]["builtin"] is True and everything["pp"]["provides"] == ["solver pp"]
-    builtin = {"pp", "icmapf", "cbs", "movingai", "ledger", "dry-run", "learned", "sensing", "decentral"}
+    builtin = {"pp", "icmapf", "cbs", "movingai", "ledger", "dry-run", "learned", "sensing", "decentral", "turtlebot4"}
     assert set(_plugins_json(tmp_path, "")) == builtin
     assert set(_plugins_json(tmp_path, "fake")) == builtin | {"fake"}
 

@@ -43,9 +43,9 @@ def _build() -> click.Group:
     """Attach the built-in commands, then every plugin's (once)."""
     if cli.commands:
         return cli
-    from . import datasets, export, models, plot, plugins_command, run, show, sweep, table, validate
+    from . import datasets, execute, export, models, plot, plugins_command, robots, run, show, sweep, table, validate
 
-    for module in (run, sweep, table, plot, export, show, plugins_command, datasets, models, validate):
+    for module in (run, sweep, table, plot, export, show, plugins_command, datasets, models, validate, execute, robots):
         cli.add_command(module.command)
     try:
         plugins.add_commands(cli)

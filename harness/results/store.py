@@ -13,6 +13,9 @@ connections to it are ``files``; how a row's values are packed and decoded is
 ``rows`` (a row that cannot be decoded is reported with its id and skipped by
 readers, ``readable``). The helpers code uses along with a store (``readable``,
 ``unpack_paths``, ``check_writable`` ...) are re-exported: one import serves it.
+
+What executing a stored run gave (``harness execute``) is kept beside it in an
+``executions`` table, made the first time one is recorded (``record_execution``).
 """
 
 from __future__ import annotations
@@ -21,6 +24,7 @@ import hashlib
 import json
 import re
 import sqlite3
+import time
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -35,7 +39,16 @@ from .files import check_writable, file_in_the_way, path_kind
 from .rows import CorruptRow, decode, pack_ledger, pack_paths, readable, unpack_ledger, unpack_paths, warn
 
 #: The store's own names, then those re-exported for the code that imports them from here.
-__all__ = ["COLUMNS", "FORMAT_VERSION", "NAMES", "OPTIONAL", "ResultStore", "RunKey", "figure_columns"]
+__all__ = [
+    "COLUMNS",
+    "EXECUTION_COLUMNS",
+    "FORMAT_VERSION",
+    "NAMES",
+    "OPTIONAL",
+    "ResultStore",
+    "RunKey",
+    "figure_columns",
+]
 __all__ += ["CorruptRow", "decode", "pack_ledger", "pack_paths", "readable", "unpack_ledger", "unpack_paths", "warn"]
 __all__ += ["check_writable", "file_in_the_way", "path_kind"]
 
@@ -364,3 +377,50 @@ class ResultStore:
             return None
         absent = "".join(f', NULL AS "{name}"' for name in self._absent)
         return self.db.execute(f"SELECT *{absent} FROM runs WHERE id = ?", (run_id,)).fetchone()
+
+    # Executions ------------------------------------------------------------
+
+    def record_execution(self, run_id: int, executor: str, options: dict[str, Any], report: dict[str, Any]) -> int:
+        """Store what executing run ``run_id`` gave (``harness execute``'s report)
+        in the ``executions`` table, made when the store has none yet (a store of
+        any harness version reads as before: the runs table is untouched). The
+        new execution's id; a write that fails is one line naming the file."""
+        self._check_still_there(f"the execution of run {run_id}")
+        try:
+            with self.db:
+                self.db.execute("BEGIN IMMEDIATE")
+                self.db.execute(f"CREATE TABLE IF NOT EXISTS executions ({', '.join(EXECUTION_COLUMNS)})")
+                cursor = self.db.execute(
+                    "INSERT INTO executions (run_id, executor, options, report, recorded_at) VALUES (?, ?, ?, ?, ?)",
+                    (run_id, executor, json.dumps(options, sort_keys=True, default=str), json.dumps(report), _now()),
+                )
+            self._note_journal()
+        except sqlite3.Error as error:
+            raise HarnessError(f"{self.path}: cannot record the execution of run {run_id}: {error}") from None
+        return int(cursor.lastrowid or 0)
+
+    def executions(self, run_id: int | None = None) -> list[dict[str, Any]]:
+        """The stored executions (of ``run_id``, or all), oldest first, their
+        options and reports decoded; none when the store has no such table."""
+        if "executions" not in files.tables(self.db):
+            return []
+        where, args = ("WHERE run_id = ?", (run_id,)) if run_id is not None else ("", ())
+        found = self.db.execute(f"SELECT * FROM executions {where} ORDER BY id", args).fetchall()
+        return [
+            {**dict(row), "options": json.loads(row["options"]), "report": json.loads(row["report"])} for row in found
+        ]
+
+
+#: The ``executions`` table: one row per ``harness execute`` of a stored run.
+EXECUTION_COLUMNS = (
+    "id INTEGER PRIMARY KEY",
+    "run_id INTEGER NOT NULL",
+    "executor TEXT NOT NULL",
+    "options TEXT NOT NULL",
+    "report TEXT NOT NULL",
+    "recorded_at TEXT NOT NULL",
+)
+
+
+def _now() -> str:
+    return time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())  # as runs record theirs

@@ -41,7 +41,12 @@ def summary_table(frame: pd.DataFrame, title: str) -> Table:
 
 
 def _number(value: Any, digits: int) -> str:
-    return "-" if value is None or math.isnan(value) else f"{value:.{digits}f}"
+    """A cell: ``-`` for a missing value (None, NaN, or pandas' NA where no run solved)."""
+    try:
+        number = float(value)
+    except (TypeError, ValueError):  # None, pandas.NA
+        return "-"
+    return "-" if math.isnan(number) else f"{number:.{digits}f}"
 
 
 def run_json(run: sqlite3.Row, reused: bool) -> dict[str, Any]:

@@ -1,4 +1,4 @@
-"""Built-in datasets: ``movingai`` (downloaded benchmark) and ``builtin`` (shipped maps)."""
+"""Built-in datasets: ``movingai`` (downloaded benchmark), ``builtin`` (shipped maps) and ``lab`` (the robot lab)."""
 
 from __future__ import annotations
 
@@ -218,7 +218,20 @@ class Builtin(FileDataset):
         }
 
 
+class Lab(Builtin):
+    """The paper's robot lab, shipped in ``datasets/lab``: the 6x6 grid and five
+    5-robot problems written as scenario files (``datasets/lab.toml`` lists them)."""
+
+    name = "lab"
+
+    def __init__(self, notify: Callable[[str], None] = _say) -> None:
+        FileDataset.__init__(self, notify)
+        self._describe("lab")
+        self.root = bundled_datasets() / "lab"
+
+
 @hookimpl
 def register_datasets(register: Callable[[type[Dataset]], None]) -> None:
     register(MovingAI)
     register(Builtin)
+    register(Lab)

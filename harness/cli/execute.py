@@ -1,0 +1,325 @@
+"""``harness execute``: carry one plan out with an executor and report it as the
+paper's hardware tables do.
+
+The plan is a stored run (``RESULTS --run ID``), a mapf-visualizer solution
+file (``--solution FILE --map FILE --scen FILE --agents N``), or one planned
+now (``--solver NAME`` with ``--dataset``, ``--map``, ``--scen``, ``--agents``
+naming one instance, run and stored as ``harness run`` does, into ``--out``).
+Every plan is validated before anything moves. The report of a stored or
+freshly planned run is stored with it (the store's ``executions`` table).
+
+Planning messages are the ledger's disclosures: each is one message from the
+coordinator to one agent (an alert with its constraints), and its items are the
+run's IU. A plan read from a solution file has no ledger: both are unknown.
+
+A fault (the executor's report is not completed) ends with exit code 1 after
+the report is printed: the plan and the command were fine, the execution was not.
+"""
+
+from __future__ import annotations
+
+import json
+import re
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import click
+from rich.table import Table
+
+from .. import limits, plugins
+from ..campaign import run_all
+from ..errors import HarnessError
+from ..instances import from_scen
+from ..interfaces import ExecutionReport, Executor, parse_texts
+from ..ledger import InformationLedger
+from ..model import Instance, Provenance, costs
+from ..model import Path as AgentPath
+from ..movingai import read_map, read_scen
+from ..results.files import check_readable
+from ..results.formats import read_visualizer
+from ..results.store import ResultStore, check_writable, unpack_ledger, unpack_paths
+from ..results.stored import select
+from ..runner import limit_threads
+from ..selection import Selection, parse_list
+from ..selection import instances as instances_of
+from ..validate import validate
+from .output import print_table
+from .run import _params
+
+FAULT = re.compile(r"^[a-z][a-z_-]*:\d{1,9}@\d{1,9}$")
+NOT_BUILT = (
+    "needs the ROS 2 part of the turtlebot4 executor, which this version does not have; rehearse with --sim kinematic"
+)
+
+
+class Plan:
+    """What is executed: the instance, its paths, the run's ledger and where the run is stored."""
+
+    def __init__(
+        self,
+        instance: Instance,
+        paths: Sequence[AgentPath],
+        ledger: InformationLedger | None,
+        store: Path | None = None,
+        run_id: int | None = None,
+    ) -> None:
+        self.instance, self.paths, self.ledger, self.store, self.run_id = instance, paths, ledger, store, run_id
+
+
+@click.command("execute")
+@click.argument("results", required=False, type=click.Path(dir_okay=False))
+@click.option("--run", "run_id", type=int, help="Execute this stored run of RESULTS.")
+@click.option("--solution", type=click.Path(dir_okay=False), help="Execute a mapf-visualizer solution file.")
+@click.option("--solver", help="Plan one instance now with this solver, then execute it.")
+@click.option("--dataset", default="lab", show_default=True, help="Dataset of the instance planned now.")
+@click.option("--map", "map_name", help="Map name to plan on; with --solution, the .map file.")
+@click.option("--scen", help="Scenario number to plan; with --solution, the .scen file.")
+@click.option("--scen-type", default="random", show_default=True, type=click.Choice(["random", "even"]))
+@click.option("--agents", help="Robots (the scenario's first N). Default when planning: the dataset's.")
+@click.option("--seed", type=int, default=0, show_default=True, help="The solver's seed.")
+@click.option("--time-limit", type=float, default=60.0, show_default=True, help="Seconds for planning.")
+@click.option("--memory-limit", type=int, default=4096, show_default=True, help="MB for planning (0: no cap).")
+@click.option("--param", "param_pairs", multiple=True, help="Solver parameter KEY=VALUE; repeatable.")
+@click.option("--out", default="results/harness.db", show_default=True, help="Results file a plan made now goes to.")
+@click.option("--executor", "executor_name", default="turtlebot4", show_default=True, help="Executor plugin.")
+@click.option("--executor-param", "executor_pairs", multiple=True, help="Executor option KEY=VALUE; repeatable.")
+@click.option("--sim", type=click.Choice(["kinematic", "ros"]), help="Rehearse on simulated robots.")
+@click.option("--live", is_flag=True, help="Execute on the real robots.")
+@click.option("--fault", "faults", multiple=True, help="Inject a fault KIND:ROBOT@STEP in the simulation; repeatable.")
+@click.option("--json", "as_json", is_flag=True, help="Print the report as one JSON object.")
+def command(
+    results: str | None,
+    run_id: int | None,
+    solution: str | None,
+    solver: str | None,
+    dataset: str,
+    map_name: str | None,
+    scen: str | None,
+    scen_type: str,
+    agents: str | None,
+    seed: int,
+    time_limit: float,
+    memory_limit: int,
+    param_pairs: tuple[str, ...],
+    out: str,
+    executor_name: str,
+    executor_pairs: tuple[str, ...],
+    sim: str | None,
+    live: bool,
+    faults: tuple[str, ...],
+    as_json: bool,
+) -> None:
+    """Execute one plan in lockstep and print the hardware tables; exit 1 on a fault."""
+    limit_threads()
+    _check_mode(sim, live, faults)
+    executor_cls = plugins.EXECUTORS.get(executor_name)
+    options = _options(executor_cls, executor_pairs, sim, faults)
+    inputs = [
+        name
+        for name, given in (("RESULTS --run", results is not None or run_id is not None), ("--solution", solution))
+        if given
+    ]
+    inputs += ["--solver"] if solver else []
+    if len(inputs) != 1:
+        found = " and ".join(inputs) if inputs else "none"
+        raise HarnessError(
+            f"give one plan to execute: RESULTS --run ID, --solution FILE or --solver NAME (got {found})"
+        )
+    if solution:
+        plan = _from_solution(solution, map_name, scen, agents)
+    elif solver:
+        planning = (dataset, map_name, scen, scen_type, agents, seed, time_limit, memory_limit)
+        plan = _planned(solver, param_pairs, out, *planning)
+    else:
+        plan = _stored(results, run_id)
+    _say(
+        f"Executing {plan.instance.provenance.label} on {executor_name} ({_mode(sim, live)}): {len(plan.paths)} robots"
+    )
+    report = executor_cls().execute(plan.instance, plan.paths, options)
+    summary = _summary(plan, report)
+    _say(f"Finished: {summary['status']} after {report.steps} steps")
+    if plan.store is not None and plan.run_id is not None:
+        with ResultStore(plan.store) as store:
+            store.record_execution(plan.run_id, executor_name, options, summary)
+    _print(summary, as_json)
+    if not report.completed:
+        raise SystemExit(1)
+
+
+def _say(line: str) -> None:
+    print(line, file=sys.stderr, flush=True)
+
+
+def _mode(sim: str | None, live: bool) -> str:
+    return "live" if live else f"sim {sim}"
+
+
+def _check_mode(sim: str | None, live: bool, faults: tuple[str, ...]) -> None:
+    """Exactly one of ``--sim kinematic``, ``--sim ros`` and ``--live``, of
+    which this version runs the first; well-formed ``--fault`` specs."""
+    if (sim is not None) == live:
+        raise HarnessError("give exactly one of --sim kinematic, --sim ros or --live")
+    if live:
+        raise HarnessError(f"--live {NOT_BUILT}")
+    if sim == "ros":
+        raise HarnessError(f"--sim ros {NOT_BUILT}")
+    for fault in faults:
+        if not FAULT.match(fault):
+            raise HarnessError(f"--fault {fault!r}: expected KIND:ROBOT@STEP, such as silent:2@5")
+
+
+def _options(cls: type[Executor], pairs: tuple[str, ...], sim: str | None, faults: tuple[str, ...]) -> dict[str, Any]:
+    """The executor's options (its declared parameters), checked before any
+    planning or motion: ``--executor-param`` values, the simulator chosen
+    (for an executor with a ``sim`` parameter) and ``--fault`` as its ``faults``."""
+    try:
+        given = parse_texts(cls.parameters, _params(pairs))
+    except HarnessError as error:  # its line names --param, the solver's option
+        raise HarnessError(str(error).replace("--param ", "--executor-param ", 1)) from None
+    if faults:
+        if "faults" not in cls.parameters:
+            raise HarnessError(f"--fault: executor {cls.name} takes no faults")
+        given["faults"] = ",".join(faults)
+    if sim is not None and "sim" in cls.parameters:
+        given["sim"] = sim
+    return cls.options(given)
+
+
+def _checked(instance: Instance, paths: Sequence[AgentPath], what: str) -> Sequence[AgentPath]:
+    """``paths`` when they solve ``instance``; nothing moves on an invalid plan."""
+    violations = validate(instance, paths)
+    if violations:
+        raise HarnessError(f"{what}: not a valid plan ({violations[0]}); nothing was executed")
+    return paths
+
+
+def _stored(results: str | None, run_id: int | None) -> Plan:
+    if results is None or run_id is None:
+        raise HarnessError("give RESULTS and --run ID together to execute a stored run")
+    check_readable(Path(results))
+    with ResultStore(results, readonly=True) as store:
+        run = select(store, run_id, False)[0]
+    if run.paths is None:
+        raise HarnessError(f"{results}: run {run_id} has no solution to execute (status {run.row['status']})")
+    paths = _checked(run.instance, run.paths, f"{results}: run {run_id}")
+    return Plan(run.instance, paths, run.ledger, Path(results), run_id)
+
+
+def _from_solution(solution: str, map_file: str | None, scen_file: str | None, agents: str | None) -> Plan:
+    if not (map_file and scen_file and agents):
+        raise HarnessError("--solution needs --map FILE, --scen FILE and --agents N")
+    count = limits.checked("--agents", limits.count, _integer("--agents", agents), 10**6, "agents")
+    grid = read_map(map_file)
+    instance = from_scen(grid, read_scen(scen_file), count, Provenance("file", grid.name, count), scen_file)
+    paths = read_visualizer(solution)
+    if len(paths) != count:
+        raise HarnessError(f"{solution}: has {len(paths)} agents, --agents says {count}")
+    return Plan(instance, _checked(instance, paths, solution), None)
+
+
+def _integer(option: str, text: str) -> int:
+    try:
+        return int(text)
+    except ValueError:
+        raise HarnessError(f"{option} {text!r}: expected a whole number") from None
+
+
+def _planned(
+    solver: str,
+    param_pairs: tuple[str, ...],
+    out: str,
+    dataset: str,
+    map_name: str | None,
+    scen: str | None,
+    scen_type: str,
+    agents: str | None,
+    seed: int,
+    time_limit: float,
+    memory_limit: int,
+) -> Plan:
+    """One instance planned and stored as ``harness run`` does (a recorded run is reused)."""
+    solver_cls = plugins.SOLVERS.get(solver)
+    source = plugins.DATASETS.get(dataset)()
+    limit = limits.checked("--time-limit", limits.time_limit, time_limit)
+    memory = limits.checked("--memory-limit", limits.memory_limit, memory_limit)
+    params = solver_cls(**parse_texts(solver_cls.parameters, _params(param_pairs))).params
+    selection = Selection(
+        maps=[map_name or source.default_map],
+        agents=parse_list("--agents", agents or source.default_agents),
+        scen_type=scen_type,
+        scens=parse_list("--scen", scen) if scen else None,
+        seed=seed,
+    )
+    check_writable(out)
+    chosen = instances_of(source, selection, _say)
+    if len(chosen) != 1:
+        raise HarnessError(f"--map, --scen and --agents name {len(chosen)} instances; execute plans one")
+    with ResultStore(out) as store:
+        [(row, _)] = run_all(solver_cls, params, chosen, store, limit, memory, seed, on_event=_planning)
+    paths = unpack_paths(row["solution"])
+    if row["status"] != "solved" or paths is None:
+        raise HarnessError(f"{solver} did not solve {chosen[0].provenance.label} ({row['status']}); nothing to execute")
+    return Plan(chosen[0], paths, unpack_ledger(row["ledger"]), Path(out), int(row["id"]))
+
+
+def _planning(kind: str, instance: Instance, row: object) -> None:
+    _say(f"Planning {instance.provenance.label}" if kind == "started" else f"Planned {instance.provenance.label}")
+
+
+def _summary(plan: Plan, report: ExecutionReport) -> dict[str, Any]:
+    """The report: the paper's hardware tables' figures for this run. An
+    executor that does not report a figure (``dry-run`` has no clock or poses)
+    leaves it None; its problems are the faults when it names none."""
+    details = report.details
+    ledger = plan.ledger
+    faults = details.get("faults") or [{"problem": problem} for problem in report.problems]
+    return {
+        "robots": len(plan.paths),
+        "makespan": max(costs(plan.paths, plan.instance.goals), default=0),
+        "planning_messages": len(ledger) if ledger is not None else None,
+        "information_units": ledger.information_units if ledger is not None else None,
+        "execution_messages": details.get("execution_messages", report.messages),
+        "execution_time_s": details.get("execution_time_s"),
+        "position_error_cm": details.get("position_error_cm"),
+        "heading_error_deg": details.get("heading_error_deg"),
+        "status": details.get("status", "completed" if report.completed else "fault"),
+        "faults": faults,
+    }
+
+
+def _print(summary: dict[str, Any], as_json: bool) -> None:
+    if as_json:
+        click.echo(json.dumps(summary))
+        return
+    shown = {key: "-" if value is None else _number(value) for key, value in summary.items()}
+    communication = Table(title="Communication and execution")
+    quality = Table(title="Execution quality")
+    for table, keys in (
+        (communication, ("robots", "planning_messages", "information_units", "execution_messages", "execution_time_s")),
+        (quality, ("makespan", "position_error_cm", "heading_error_deg", "status")),
+    ):
+        for key in keys:
+            table.add_column(HEADINGS[key], justify="left" if key == "status" else "right")
+        table.add_row(*(shown[key] for key in keys))
+        print_table(table)
+    for fault in summary["faults"]:
+        click.echo(f"fault: {json.dumps(fault)}")
+
+
+HEADINGS = {
+    "robots": "robots",
+    "planning_messages": "plan. msgs",
+    "information_units": "IU",
+    "execution_messages": "exec. msgs",
+    "execution_time_s": "exec. time (s)",
+    "makespan": "MS",
+    "position_error_cm": "pos. err. (cm)",
+    "heading_error_deg": "head. err. (°)",
+    "status": "status",
+}
+
+
+def _number(value: Any) -> str:
+    return f"{value:.2f}" if isinstance(value, float) else str(value)

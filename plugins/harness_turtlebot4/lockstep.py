@@ -1,0 +1,224 @@
+"""The lockstep executor over N robot links.
+
+Grid to world: cell ``(row, col)`` is at ``x = col * cell_size``,
+``y = -row * cell_size`` (rows grow downward on the map, y grows to the
+left of +x); heading 0 is +x, 90 degrees is -row. Each robot's odometry frame
+is its start cell and heading (``reset_pose`` zeroes it there).
+
+Every step each robot rotates and drives (``StepController``), then publishes
+one synchronisation message; the step ends when the barrier has heard every
+robot, so a complete run sends robots x makespan messages. Faults stop the
+run with zero velocity sent to every robot: no odometry for
+``odometry_timeout`` seconds (``silent``), a robot not heard within
+``step_timeout`` (``loss`` when its controller finished, so its message was
+lost; ``timeout`` otherwise), odometry farther than ``drift_bound`` from the
+step's segment (``drift``), a link that went down (``crash``), and Ctrl-C
+(``interrupt``).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Any, Protocol
+
+from harness.model import Cell, Path, position
+
+from .controller import Gains, LinkDown, RobotLink, StepController
+from .model import Pose, wrap
+
+MOVES = {(-1, 0): 90.0, (1, 0): 270.0, (0, -1): 180.0, (0, 1): 0.0}
+STABILISE_S = 1.0  # after reset_pose, before the first step: odometry settles
+STOP_S = 1.0  # zero velocity held after a fault, so the report's poses are at rest
+
+
+class Clock(Protocol):
+    """The links' shared clock: simulated, or the robots' own."""
+
+    def now(self) -> float: ...
+
+    def wait(self, seconds: float) -> None: ...
+
+
+@dataclass(frozen=True)
+class Settings:
+    cell_size: float = 0.45
+    initial_heading: float = 0.0  # degrees, every robot at its start
+    step_timeout: float = 60.0  # s for every robot to be heard in one step
+    odometry_timeout: float = 1.0  # s without odometry: the robot is silent
+    drift_bound: float = 0.10  # m from the step's segment
+    tick: float = 0.05  # s: the control rate (the odometry rate)
+    gains: Gains = Gains()
+
+
+@dataclass
+class Outcome:
+    """What a lockstep run did: sim-clock times, final world poses, faults."""
+
+    completed: bool
+    steps: int
+    messages: int
+    step_times: list[float]
+    poses: list[Pose]
+    faults: list[dict[str, Any]] = field(default_factory=list)
+    problems: list[str] = field(default_factory=list)
+
+
+def world(cell: Cell, cell_size: float) -> tuple[float, float]:
+    """A cell's centre in the world frame."""
+    return cell[1] * cell_size, -cell[0] * cell_size
+
+
+class _Fault(Exception):
+    def __init__(self, kind: str, robot: int | None, why: str):
+        super().__init__(why)
+        self.kind, self.robot, self.why = kind, robot, why
+
+
+class Lockstep:
+    """Runs ``plan`` on ``links`` (one per path, in order) on ``clock``."""
+
+    def __init__(self, links: Sequence[RobotLink], clock: Clock, plan: Sequence[Path], settings: Settings):
+        self.links, self.clock, self.plan, self.s = list(links), clock, plan, settings
+        yaw = math.radians(settings.initial_heading)
+        self.starts = [Pose(*world(position(p, 0), settings.cell_size), yaw) for p in plan]
+        self.headings = [yaw] * len(plan)  # world heading each robot should have now
+        self.known = list(self.starts)  # last world pose read from each robot
+        self.controllers = [StepController(link, settings.gains) for link in self.links]
+        self.current: int | None = None  # the robot whose link is being called
+        self.step = 0
+        self.messages = 0
+
+    def run(self) -> Outcome:
+        times: list[float] = []
+        try:
+            for r, link in enumerate(self.links):
+                self.current = r
+                link.reset_pose()
+            self.current = None
+            self.clock.wait(STABILISE_S)
+            horizon = max(len(p) for p in self.plan) - 1
+            for step in range(1, horizon + 1):
+                began = self.clock.now()
+                self._step(step)
+                times.append(self.clock.now() - began)
+        except _Fault as fault:
+            return self._stop(fault, times)
+        except LinkDown as down:
+            return self._stop(_Fault("crash", self.current, f"link down: {down}"), times)
+        except KeyboardInterrupt:
+            return self._stop(_Fault("interrupt", self.current, "interrupted (Ctrl-C)"), times)
+        return Outcome(True, len(times), self.messages, times, self._poses())
+
+    def _step(self, step: int) -> None:
+        self.step = step
+        for r, (path, ctrl) in enumerate(zip(self.plan, self.controllers)):
+            self.current = r
+            before, after = position(path, step - 1), position(path, step)
+            move = (after[0] - before[0], after[1] - before[1])
+            if move == (0, 0):
+                ctrl.begin(None, 0.0)
+                continue
+            self.headings[r] = math.radians(MOVES[move])
+            ctrl.begin(wrap(self.headings[r] - self.starts[r].yaw), self.s.cell_size)
+        published = [False] * len(self.links)
+        began = self.clock.now()
+        while True:
+            for r, (link, ctrl) in enumerate(zip(self.links, self.controllers)):
+                self.current = r
+                if not ctrl.done:
+                    ctrl.tick()
+                if ctrl.done and not published[r]:
+                    link.publish_sync(step)
+                    published[r] = True
+                    self.messages += 1
+                self._check(r, step)
+            self.current = None
+            if all(link.synced(step) for link in self.links):
+                return
+            if self.clock.now() - began > self.s.step_timeout:
+                late = [r for r, link in enumerate(self.links) if not link.synced(step)]
+                kind = "loss" if published[late[0]] else "timeout"
+                raise _Fault(kind, late[0], f"not heard within {self.s.step_timeout:g} s")
+            self.clock.wait(self.s.tick)
+
+    def _check(self, r: int, step: int) -> None:
+        """Raise a fault if robot ``r``'s odometry is stale or off the step's segment."""
+        link = self.links[r]
+        age = link.now() - link.odometry_stamp()
+        if age > self.s.odometry_timeout:
+            raise _Fault("silent", r, f"no odometry for {age:.1f} s")
+        pose = self.starts[r].compose(link.odometry())
+        off = _distance_to_segment(
+            (pose.x, pose.y),
+            world(position(self.plan[r], step - 1), self.s.cell_size),
+            world(position(self.plan[r], step), self.s.cell_size),
+        )
+        if off > self.s.drift_bound:
+            raise _Fault("drift", r, f"odometry {off:.2f} m off the planned segment")
+
+    def _stop(self, fault: _Fault, times: list[float]) -> Outcome:
+        """Zero velocity to every robot, held for ``STOP_S``; the report of who was where."""
+        ticks = max(1, round(STOP_S / self.s.tick))
+        for _ in range(ticks):
+            for link in self.links:
+                try:
+                    link.send(0.0, 0.0)
+                except (LinkDown, KeyboardInterrupt):
+                    pass
+            try:
+                self.clock.wait(self.s.tick)
+            except KeyboardInterrupt:
+                break
+        poses = self._poses()
+        robot = fault.robot
+        who = f"robot {robot} ({self.links[robot].name})" if robot is not None else "the executor"
+        entry = {
+            "kind": fault.kind,
+            "robot": robot,
+            "name": self.links[robot].name if robot is not None else None,
+            "step": self.step,
+            "why": fault.why,
+            "poses": [self._pose_entry(r, p) for r, p in enumerate(poses)],
+        }
+        problem = f"step {self.step}: {who} {fault.kind}: {fault.why}; every robot sent zero velocity"
+        return Outcome(False, len(times), self.messages, times, poses, [entry], [problem])
+
+    def _poses(self) -> list[Pose]:
+        """Every robot's world pose now (the last one known for a robot that cannot be read)."""
+        for r, link in enumerate(self.links):
+            try:
+                self.known[r] = self.starts[r].compose(link.pose())
+            except (LinkDown, KeyboardInterrupt):
+                pass
+        return list(self.known)
+
+    def _pose_entry(self, r: int, pose: Pose) -> dict[str, Any]:
+        size = self.s.cell_size
+        return {
+            "robot": r,
+            "name": self.links[r].name,
+            "x": round(pose.x, 4),
+            "y": round(pose.y, 4),
+            "yaw_deg": round(math.degrees(pose.yaw), 2),
+            "cell": [round(-pose.y / size), round(pose.x / size)],
+            "planned": list(position(self.plan[r], self.step)),
+        }
+
+    def errors(self, poses: Sequence[Pose]) -> tuple[float, float]:
+        """Mean position error (cm) and heading error (degrees) of ``poses`` against the goals."""
+        pos, head = 0.0, 0.0
+        for r, pose in enumerate(poses):
+            gx, gy = world(self.plan[r][-1], self.s.cell_size)
+            pos += math.hypot(pose.x - gx, pose.y - gy) * 100
+            head += abs(math.degrees(wrap(pose.yaw - self.headings[r])))
+        return pos / len(poses), head / len(poses)
+
+
+def _distance_to_segment(p: tuple[float, float], a: tuple[float, float], b: tuple[float, float]) -> float:
+    (px, py), (ax, ay), (bx, by) = p, a, b
+    dx, dy = bx - ax, by - ay
+    length = dx * dx + dy * dy
+    t = 0.0 if length == 0 else max(0.0, min(1.0, ((px - ax) * dx + (py - ay) * dy) / length))
+    return math.hypot(px - ax - t * dx, py - ay - t * dy)
