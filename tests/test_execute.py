@@ -166,11 +166,6 @@ def test_fault_ends_with_exit_1_after_the_report(stored: Path, stalling: None) -
             "give exactly one of --sim kinematic, --sim ros or --live",
         ),
         (
-            ("--sim", "ros"),
-            "--sim ros needs the ROS 2 part of the turtlebot4 executor, which this version does not have; "
-            "rehearse with --sim kinematic",
-        ),
-        (
             ("--live",),
             "--live needs the ROS 2 part of the turtlebot4 executor, which this version does not have; "
             "rehearse with --sim kinematic",

@@ -158,16 +158,33 @@ def _mode(sim: str | None, live: bool) -> str:
 
 def _check_mode(sim: str | None, live: bool, faults: tuple[str, ...]) -> None:
     """Exactly one of ``--sim kinematic``, ``--sim ros`` and ``--live``, of
-    which this version runs the first; well-formed ``--fault`` specs."""
+    which this version runs the two simulators (``--sim ros`` where ROS 2 is
+    installed); well-formed ``--fault`` specs."""
     if (sim is not None) == live:
         raise HarnessError("give exactly one of --sim kinematic, --sim ros or --live")
     if live:
         raise HarnessError(f"--live {NOT_BUILT}")
     if sim == "ros":
-        raise HarnessError(f"--sim ros {NOT_BUILT}")
+        _check_ros()
     for fault in faults:
         if not FAULT.match(fault):
             raise HarnessError(f"--fault {fault!r}: expected KIND:ROBOT@STEP, such as silent:2@5")
+
+
+def _check_ros() -> None:
+    """``--sim ros`` needs rclpy (the ros extra) and irobot_create_msgs (built by ``harness robots setup``)."""
+    import importlib.util
+
+    for module in ("rclpy", "irobot_create_msgs"):
+        try:
+            found = importlib.util.find_spec(module) is not None
+        except (ImportError, ValueError):
+            found = False
+        if not found:
+            raise HarnessError(
+                f"--sim ros needs {module}, which is not installed: "
+                "pip install 'mapf-harness[ros]', then run harness robots setup"
+            )
 
 
 def _options(cls: type[Executor], pairs: tuple[str, ...], sim: str | None, faults: tuple[str, ...]) -> dict[str, Any]:

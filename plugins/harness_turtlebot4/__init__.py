@@ -1,5 +1,8 @@
 """The ``turtlebot4`` executor: the paper's lockstep protocol on TurtleBot4
-robots, here rehearsed on in-process simulated ones (``sim = "kinematic"``).
+robots, rehearsed on in-process simulated ones (``sim = "kinematic"``) or on
+simulated robots that are real ROS 2 nodes on a simulated clock
+(``sim = "ros"``: ``ros_sim`` in its own process, the executor over
+``ros_link``; needs the ros extra and ``harness robots setup``).
 
 Each step every robot rotates in place to its heading and drives one cell on
 odometry, publishes one synchronisation message, and the run advances when
@@ -10,6 +13,7 @@ tables.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Sequence
 from typing import Any
 
@@ -21,7 +25,9 @@ from harness.validate import validate
 from .controller import Gains
 from .kinematic import Fault, KinematicWorld, parse_faults
 from .lockstep import Lockstep, Outcome, Settings
-from .model import CREATE3
+from .model import CREATE3, Pose
+
+DEFAULT_SPEEDUP = 50.0  # sim ros: at most this many simulated seconds per wall second
 
 __version__ = "0.1.0"
 
@@ -31,7 +37,12 @@ LIMITS = CREATE3
 class TurtleBot4(Executor):
     name = "turtlebot4"
     parameters = {
-        "sim": Parameter("kinematic", "where the robots are: in-process simulated robots", choices=("kinematic",)),
+        "sim": Parameter(
+            "kinematic",
+            "where the robots are: in-process simulated robots, or simulated ROS 2 nodes",
+            choices=("kinematic", "ros"),
+        ),
+        "speedup": Parameter(DEFAULT_SPEEDUP, "sim ros: simulated seconds per wall second", minimum=1.0, maximum=200.0),
         "cell_size": Parameter(0.45, "metres per grid cell", minimum=0.1, maximum=2.0),
         "linear_speed": Parameter(0.06, "cruise speed while driving (m/s)", minimum=0.01, maximum=LIMITS.linear),
         "angular_speed": Parameter(0.8, "top speed while rotating (rad/s)", minimum=0.05, maximum=LIMITS.angular),
@@ -62,18 +73,22 @@ class TurtleBot4(Executor):
         if problems:
             return ExecutionReport(False, 0, 0, [starts], problems, {"status": "refused", "faults": []})
         faults = _faults(options["faults"], len(paths), max(len(p) for p in paths) - 1)
-        world = KinematicWorld(len(paths), options["seed"], options["noise"], options["slip"], faults, LIMITS)
         gains = Gains(linear_speed=options["linear_speed"], angular_speed=options["angular_speed"])
         settings = Settings(
             cell_size=options["cell_size"],
             initial_heading=float(options["initial_heading"]),
             step_timeout=options["step_timeout_s"],
             drift_bound=options["drift_bound_m"],
-            tick=world.tick,
+            tick=1 / LIMITS.odometry_rate,
             gains=gains,
         )
+        if options["sim"] == "ros":
+            from .ros_link import execute_on_ros
+
+            return execute_on_ros(paths, options, faults, settings)
+        world = KinematicWorld(len(paths), options["seed"], options["noise"], options["slip"], faults, LIMITS)
         lockstep = Lockstep(world.links, world, paths, settings)
-        return _report(lockstep, lockstep.run(), paths)
+        return report(lockstep, lockstep.run(), paths)
 
 
 def _faults(text: str, robots: int, steps: int) -> list[Fault]:
@@ -86,7 +101,8 @@ def _faults(text: str, robots: int, steps: int) -> list[Fault]:
     return faults
 
 
-def _report(lockstep: Lockstep, outcome: Outcome, paths: Sequence[Path]) -> ExecutionReport:
+def report(lockstep: Lockstep, outcome: Outcome, paths: Sequence[Path], **extra: Any) -> ExecutionReport:
+    """The ExecutionReport of a lockstep run; ``extra`` goes into its details."""
     trace = [[position(p, t) for p in paths] for t in range(outcome.steps + 1)]
     position_cm, heading_deg = lockstep.errors(outcome.poses)
     details = {
@@ -97,8 +113,15 @@ def _report(lockstep: Lockstep, outcome: Outcome, paths: Sequence[Path]) -> Exec
         "faults": outcome.faults,
         "execution_messages": outcome.messages,
         "status": "completed" if outcome.completed else "fault",
+        "final_poses": [_pose(p) for p in outcome.poses],
+        **extra,
     }
     return ExecutionReport(outcome.completed, outcome.steps, outcome.messages, trace, outcome.problems, details)
+
+
+def _pose(pose: Pose) -> list[float]:
+    """A world pose as [x m, y m, yaw degrees]."""
+    return [round(float(pose.x), 4), round(float(pose.y), 4), round(math.degrees(pose.yaw), 3)]
 
 
 @hookimpl

@@ -1,0 +1,141 @@
+"""``sim = "ros"``: the lockstep over real ROS 2 nodes (one simulated robot each) on a simulated clock.
+
+Everything runs in a loopback-only network namespace with a random domain
+(harness.testing.ros); the tests skip with the reason where rclpy, root or
+irobot_create_msgs is missing (failing instead under HARNESS_REQUIRE_ROS=1).
+The plan is the hand-made 5-robot 6x6 plan of test_turtlebot4 (makespan 6).
+Tolerances for the two simulators' agreement, noise and slip off: final poses
+within 2 cm and 2 degrees, each step's time within 10 %.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from harness.testing import ros
+from harness.testing.ros import Loopback
+
+ros_loopback = ros.ros_loopback
+
+POSITION_M, HEADING_DEG, STEP_TIME = 0.02, 2.0, 0.10
+CELL = 0.45
+
+
+def _execute(sim: str, **given: Any) -> dict[str, Any]:
+    sys.path.insert(0, str(Path(__file__).parent))
+    from test_turtlebot4 import INST, PLAN
+
+    from harness_turtlebot4 import TurtleBot4
+
+    options = TurtleBot4.options({"sim": sim, "noise": 0.0, "slip": 0.0, **given})
+    report = TurtleBot4().execute(INST, PLAN, options)
+    return {"completed": report.completed, "messages": report.messages, "trace": report.trace, **report.details}
+
+
+def both_simulators() -> dict[str, Any]:
+    """The same plan on the kinematic and the ROS simulator (a test body, in the namespace)."""
+    return {"kinematic": _execute("kinematic"), "ros": _execute("ros")}
+
+
+def faults() -> dict[str, Any]:
+    """A silent robot and a crashed robot, one run each, on the ROS simulator."""
+    return {"silent": _execute("ros", faults="silent:1@1"), "crash": _execute("ros", faults="crash:2@1")}
+
+
+def lab_problem_on_the_cli() -> dict[str, Any]:
+    """``harness execute`` planning lab problem 1 (five robots) and executing it on both simulators."""
+    import json
+    import os
+    import tempfile
+
+    from harness.testing.fixtures import harness
+
+    os.environ["HARNESS_DATA_DIR"] = tempfile.mkdtemp()
+    plan = ("--solver", "icmapf", "--dataset", "lab", "--scen", "1", "--agents", "5", "--executor", "turtlebot4")
+    reports = {}
+    for sim in ("kinematic", "ros"):
+        done = harness("execute", *plan, "--sim", sim, "--json")
+        assert done.exit_code == 0, done.output
+        reports[sim] = json.loads(done.stdout)
+    return reports
+
+
+@pytest.fixture
+def loopback(ros_loopback: Loopback) -> Loopback:
+    ros.require_ros("irobot_create_msgs")
+    return ros_loopback
+
+
+def _plan() -> list[list[tuple[int, int]]]:
+    sys.path.insert(0, str(Path(__file__).parent))
+    from test_turtlebot4 import PLAN
+
+    return PLAN
+
+
+def _world(truth: list[float], start: tuple[int, int]) -> tuple[float, float]:
+    """A simulated robot's true pose (its reset frame: its start cell, heading 0) in the world frame."""
+    return start[1] * CELL + truth[0], -start[0] * CELL + truth[1]
+
+
+def test_ros_and_kinematic_agree_and_count_one_message_per_robot_per_step(loopback: Loopback) -> None:
+    runs = loopback.run(both_simulators, timeout=90)
+    plan = _plan()
+    kin, ros_run = runs["kinematic"], runs["ros"]
+    assert ros_run["completed"] and ros_run["status"] == "completed" and not ros_run["faults"]
+    assert ros_run["execution_messages"] == ros_run["messages"] == 5 * 6  # robots x makespan
+    assert ros_run["trace"][-1] == [list(p[-1]) for p in plan]
+    for k, r in zip(kin["final_poses"], ros_run["final_poses"]):
+        assert math.hypot(k[0] - r[0], k[1] - r[1]) <= POSITION_M
+        assert abs((k[2] - r[2] + 180) % 360 - 180) <= HEADING_DEG
+    assert len(kin["step_times_s"]) == len(ros_run["step_times_s"]) == 6
+    for k, r in zip(kin["step_times_s"], ros_run["step_times_s"]):
+        assert abs(r - k) <= STEP_TIME * k
+    # the simulated robots' own ground truth, independent of the executor's odometry: on the goal cells
+    for robot, path in zip(ros_run["simulated_robots"], plan):
+        x, y = _world(robot["truth"], path[0])
+        assert math.hypot(x - path[-1][1] * CELL, y + path[-1][0] * CELL) <= POSITION_M
+        assert robot["last_command"] == [0.0, 0.0]
+
+
+def test_lab_problem_executes_with_robots_times_makespan_messages(loopback: Loopback) -> None:
+    reports = loopback.run(lab_problem_on_the_cli, timeout=90)
+    kin, ros_run = reports["kinematic"], reports["ros"]
+    assert ros_run["status"] == "completed" and ros_run["faults"] == []
+    assert ros_run["robots"] == 5 and ros_run["makespan"] == kin["makespan"] > 0
+    assert ros_run["execution_messages"] == 5 * ros_run["makespan"] == kin["execution_messages"]
+    assert abs(ros_run["execution_time_s"] - kin["execution_time_s"]) <= STEP_TIME * kin["execution_time_s"]
+
+
+def test_a_fault_ends_with_zero_velocity_received_by_every_live_robot(loopback: Loopback) -> None:
+    runs = loopback.run(faults, timeout=90)
+    for kind, robot in (("silent", 1), ("crash", 2)):
+        run = runs[kind]
+        assert not run["completed"] and run["status"] == "fault"
+        assert [(f["robot"], f["step"]) for f in run["faults"]] == [(robot, 1)]
+        assert run["faults"][0]["kind"] in (kind, "silent")  # a crashed node may be seen silent first
+        sims = run["simulated_robots"]
+        assert sims[robot]["faults"] == [kind]
+        live = [s for r, s in enumerate(sims) if r != robot]
+        assert len(live) == 4 and all(s["last_command"] == [0.0, 0.0] for s in live)
+        assert run["execution_messages"] < 5  # step 1 never completed
+
+
+@pytest.mark.parametrize("missing", ["rclpy", "irobot_create_msgs"])
+def test_sim_ros_without_ros_is_one_line_saying_what_to_install(missing: str, monkeypatch: pytest.MonkeyPatch) -> None:
+    import importlib.util
+
+    from harness.testing.fixtures import harness, user_error
+
+    find_spec = importlib.util.find_spec
+    monkeypatch.setattr(importlib.util, "find_spec", lambda name, *a: None if name == missing else find_spec(name, *a))
+    user_error(
+        harness("execute", "--executor", "turtlebot4", "--sim", "ros"),
+        f"--sim ros needs {missing}, which is not installed: "
+        "pip install 'mapf-harness[ros]', then run harness robots setup",
+    )
