@@ -3,6 +3,8 @@ by an executor, reported as the paper's hardware tables, stored with its run."""
 
 from __future__ import annotations
 
+import importlib.util
+
 import json
 from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
@@ -28,6 +30,13 @@ KEYS = {
     "status",
     "faults",
 }
+#: What a bare --live says: ROS 2 first (this machine may not have it), then the lab flag.
+LIVE_REFUSED = (
+    "--live moves real robots: add --i-am-in-the-lab to say you are with them"
+    if importlib.util.find_spec("rclpy") is not None
+    else "--live needs rclpy, which is not installed: pip install 'mapf-harness[ros]', then run harness robots setup"
+)
+
 DRY = ("--executor", "dry-run", "--sim", "kinematic")
 
 
@@ -165,11 +174,7 @@ def test_fault_ends_with_exit_1_after_the_report(stored: Path, stalling: None) -
             ("--executor", "dry-run", "--sim", "kinematic", "--live"),
             "give exactly one of --sim kinematic, --sim ros or --live",
         ),
-        (
-            ("--live",),
-            "--live needs the ROS 2 part of the turtlebot4 executor, which this version does not have; "
-            "rehearse with --sim kinematic",
-        ),
+        (("--live",), LIVE_REFUSED),
         (("--fault", "silent-2", *DRY), "--fault 'silent-2': expected KIND:ROBOT@STEP, such as silent:2@5"),
         (("--fault", "silent:2@5", *DRY), "--fault: executor dry-run takes no faults"),
         (("--executor-param", "speed=3", *DRY), "executor dry-run: unknown parameter 'speed' (known: initial_heading)"),

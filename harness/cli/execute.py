@@ -48,10 +48,8 @@ from ..validate import validate
 from .output import print_table
 from .run import _params
 
+DISCOVERY_PORT = 11811
 FAULT = re.compile(r"^[a-z][a-z_-]*:\d{1,9}@\d{1,9}$")
-NOT_BUILT = (
-    "needs the ROS 2 part of the turtlebot4 executor, which this version does not have; rehearse with --sim kinematic"
-)
 
 
 class Plan:
@@ -86,7 +84,12 @@ class Plan:
 @click.option("--executor", "executor_name", default="turtlebot4", show_default=True, help="Executor plugin.")
 @click.option("--executor-param", "executor_pairs", multiple=True, help="Executor option KEY=VALUE; repeatable.")
 @click.option("--sim", type=click.Choice(["kinematic", "ros"]), help="Rehearse on simulated robots.")
-@click.option("--live", is_flag=True, help="Execute on the real robots.")
+@click.option("--live", is_flag=True, help="Execute on the real robots (with --i-am-in-the-lab and a confirmation).")
+@click.option("--i-am-in-the-lab", "in_the_lab", is_flag=True, help="With --live: you are with the robots.")
+@click.option("--confirm", help='With --live: the robots\' names as typed at the prompt ("robot1 robot2 ...").')
+@click.option("--print-discovery-config", "discovery", is_flag=True, help="Print the lab's Discovery Server settings.")
+@click.option("--robots", type=int, help="With --print-discovery-config: how many robots.")
+@click.option("--server-ip", "server_ips", multiple=True, help="Discovery Server address (one, or one per robot).")
 @click.option("--fault", "faults", multiple=True, help="Inject a fault KIND:ROBOT@STEP in the simulation; repeatable.")
 @click.option("--json", "as_json", is_flag=True, help="Print the report as one JSON object.")
 def command(
@@ -108,14 +111,22 @@ def command(
     executor_pairs: tuple[str, ...],
     sim: str | None,
     live: bool,
+    in_the_lab: bool,
+    confirm: str | None,
+    discovery: bool,
+    robots: int | None,
+    server_ips: tuple[str, ...],
     faults: tuple[str, ...],
     as_json: bool,
 ) -> None:
     """Execute one plan in lockstep and print the hardware tables; exit 1 on a fault."""
+    if discovery:
+        click.echo(discovery_config(robots, server_ips), nl=False)
+        return
     limit_threads()
-    _check_mode(sim, live, faults)
+    _check_mode(sim, live, faults, in_the_lab)
     executor_cls = plugins.EXECUTORS.get(executor_name)
-    options = _options(executor_cls, executor_pairs, sim, faults)
+    options = _options(executor_cls, executor_pairs, "live" if live else sim, faults)
     inputs = [
         name
         for name, given in (("RESULTS --run", results is not None or run_id is not None), ("--solution", solution))
@@ -134,6 +145,8 @@ def command(
         plan = _planned(solver, param_pairs, out, *planning)
     else:
         plan = _stored(results, run_id)
+    if live:
+        _confirmed(len(plan.paths), confirm)
     _say(
         f"Executing {plan.instance.provenance.label} on {executor_name} ({_mode(sim, live)}): {len(plan.paths)} robots"
     )
@@ -156,23 +169,25 @@ def _mode(sim: str | None, live: bool) -> str:
     return "live" if live else f"sim {sim}"
 
 
-def _check_mode(sim: str | None, live: bool, faults: tuple[str, ...]) -> None:
-    """Exactly one of ``--sim kinematic``, ``--sim ros`` and ``--live``, of
-    which this version runs the two simulators (``--sim ros`` where ROS 2 is
-    installed); well-formed ``--fault`` specs."""
+def _check_mode(sim: str | None, live: bool, faults: tuple[str, ...], in_the_lab: bool) -> None:
+    """Exactly one of ``--sim kinematic``, ``--sim ros`` and ``--live``
+    (ROS 2 installed for the last two); ``--live`` only with
+    ``--i-am-in-the-lab`` and no faults; well-formed ``--fault`` specs."""
     if (sim is not None) == live:
         raise HarnessError("give exactly one of --sim kinematic, --sim ros or --live")
-    if live:
-        raise HarnessError(f"--live {NOT_BUILT}")
-    if sim == "ros":
-        _check_ros()
+    if live and not in_the_lab:
+        raise HarnessError("--live moves real robots: add --i-am-in-the-lab to say you are with them")
+    if live and faults:
+        raise HarnessError("--fault is for the simulators; --live injects none")
+    if sim == "ros" or live:
+        _check_ros("--live" if live else "--sim ros")
     for fault in faults:
         if not FAULT.match(fault):
             raise HarnessError(f"--fault {fault!r}: expected KIND:ROBOT@STEP, such as silent:2@5")
 
 
-def _check_ros() -> None:
-    """``--sim ros`` needs rclpy (the ros extra) and irobot_create_msgs (built by ``harness robots setup``)."""
+def _check_ros(mode: str) -> None:
+    """``--sim ros`` and ``--live`` need rclpy (the ros extra) and irobot_create_msgs (``harness robots setup``)."""
     import importlib.util
 
     for module in ("rclpy", "irobot_create_msgs"):
@@ -182,9 +197,52 @@ def _check_ros() -> None:
             found = False
         if not found:
             raise HarnessError(
-                f"--sim ros needs {module}, which is not installed: "
+                f"{mode} needs {module}, which is not installed: "
                 "pip install 'mapf-harness[ros]', then run harness robots setup"
             )
+
+
+def _confirmed(robots: int, confirm: str | None) -> None:
+    """Nothing moves unless the user typed the robots' names (``--confirm`` or at the prompt of a terminal)."""
+    from harness_turtlebot4.live import robot_names
+
+    names = " ".join(robot_names(robots))
+    if confirm is None:
+        if not sys.stdin.isatty():
+            raise HarnessError(f'--live: stdin is not a terminal; give --confirm "{names}" to move the robots')
+        confirm = click.prompt(f"Type the robots' names to move them ({names})", default="", show_default=False)
+    if " ".join(confirm.split()) != names:
+        raise HarnessError(f"--live: confirmation {confirm!r} does not name the robots {names!r}; nothing moved")
+
+
+def discovery_config(robots: int | None, server_ips: tuple[str, ...]) -> str:
+    """The lab's ROS 2 Discovery Server settings: one server for all (id 0) or one per robot (robot N runs
+    server id N-1); the host lists every server by id, each robot only its own, so no robot discovers
+    another's topics."""
+    if robots is None or robots < 1:
+        raise HarnessError("--print-discovery-config needs --robots N (1 or more)")
+    if len(server_ips) not in (1, robots):
+        raise HarnessError(
+            f"--server-ip given {len(server_ips)} times: give one (a shared server) or one per robot ({robots})"
+        )
+    servers = [f"{ip}:{DISCOVERY_PORT}" for ip in server_ips]
+    lines = [
+        f"# ROS 2 Discovery Server settings for {robots} robots, {len(servers)} server(s)",
+        "# host (runs the executor):",
+        "export RMW_IMPLEMENTATION=rmw_fastrtps_cpp",
+        f'export ROS_DISCOVERY_SERVER="{";".join(servers)}"',
+    ]
+    for r in range(robots):
+        server_id = r if len(servers) > 1 else 0
+        lines += [
+            f"# robot{r + 1}:",
+            f"ROBOT_NAMESPACE=/robot{r + 1}",
+            "RMW_IMPLEMENTATION=rmw_fastrtps_cpp",
+            f'ROS_DISCOVERY_SERVER="{";" * server_id}{servers[server_id]}"',
+        ]
+        if len(servers) > 1:
+            lines.append(f"# robot{r + 1} runs: fastdds discovery -i {server_id} -p {DISCOVERY_PORT}")
+    return "\n".join(lines) + "\n"
 
 
 def _options(cls: type[Executor], pairs: tuple[str, ...], sim: str | None, faults: tuple[str, ...]) -> dict[str, Any]:
@@ -199,6 +257,9 @@ def _options(cls: type[Executor], pairs: tuple[str, ...], sim: str | None, fault
         if "faults" not in cls.parameters:
             raise HarnessError(f"--fault: executor {cls.name} takes no faults")
         given["faults"] = ",".join(faults)
+    mode = cls.parameters.get("sim")
+    if sim == "live" and (mode is None or "live" not in (mode.choices or ())):
+        raise HarnessError(f"--live: executor {cls.name} drives no real robots")
     if sim is not None and "sim" in cls.parameters:
         given["sim"] = sim
     return cls.options(given)

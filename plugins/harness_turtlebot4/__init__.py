@@ -2,7 +2,8 @@
 robots, rehearsed on in-process simulated ones (``sim = "kinematic"``) or on
 simulated robots that are real ROS 2 nodes on a simulated clock
 (``sim = "ros"``: ``ros_sim`` in its own process, the executor over
-``ros_link``; needs the ros extra and ``harness robots setup``).
+``ros_link``; needs the ros extra and ``harness robots setup``), or on the
+real robots (``sim = "live"``: ``live``, a preflight, then the same links).
 
 Each step every robot rotates in place to its heading and drives one cell on
 odometry, publishes one synchronisation message, and the run advances when
@@ -39,8 +40,8 @@ class TurtleBot4(Executor):
     parameters = {
         "sim": Parameter(
             "kinematic",
-            "where the robots are: in-process simulated robots, or simulated ROS 2 nodes",
-            choices=("kinematic", "ros"),
+            "where the robots are: in-process simulated robots, simulated ROS 2 nodes, or real ones (live)",
+            choices=("kinematic", "ros", "live"),
         ),
         "speedup": Parameter(DEFAULT_SPEEDUP, "sim ros: simulated seconds per wall second", minimum=1.0, maximum=200.0),
         "cell_size": Parameter(0.45, "metres per grid cell", minimum=0.1, maximum=2.0),
@@ -82,6 +83,10 @@ class TurtleBot4(Executor):
             tick=1 / LIMITS.odometry_rate,
             gains=gains,
         )
+        if options["sim"] == "live":  # the robots' own namespaces, after a preflight (see live.py)
+            from .live import execute_live
+
+            return execute_live(instance, paths, options, settings)
         if options["sim"] == "ros":
             from .ros_link import execute_on_ros
 
