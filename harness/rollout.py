@@ -52,6 +52,7 @@ import numpy as np
 from .interfaces import Parameter, Policy, RolloutState, SolveContext, Solver, SolverOutput, Statistic
 from .ledger import InformationLedger
 from .model import Instance
+from .observations import neighbours_in_view
 from .search import DeadlineExceeded
 
 
@@ -162,9 +163,7 @@ def view_radius(policy: Policy) -> int:
 def sense(ledger: InformationLedger, positions: np.ndarray, radius: int, t: int) -> int:
     """Record, for each agent, every other agent inside its view at ``t`` (kind
     ``fov``); the IU recorded."""
-    offsets = np.abs(positions[:, None, :] - positions[None, :, :]).max(axis=2)
-    sees = offsets <= radius
-    np.fill_diagonal(sees, False)
+    sees = neighbours_in_view(positions, radius)
     for agent in np.flatnonzero(sees.any(axis=1)):
         others = np.flatnonzero(sees[agent])
         items = np.column_stack([others, positions[others], np.full(len(others), t)])

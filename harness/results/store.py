@@ -25,7 +25,7 @@ import json
 import re
 import sqlite3
 import time
-from collections.abc import Iterator
+from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -333,10 +333,7 @@ class ResultStore:
     def _write(self, key: RunKey, values: dict[str, Any], declared: dict[str, Statistic]) -> None:
         with self.db:
             self.db.execute("BEGIN IMMEDIATE")
-            present = set(self.columns())
-            for name in declared:
-                if name not in present:
-                    self.db.execute(f'ALTER TABLE runs ADD COLUMN "{name}"')
+            self._add_columns(declared)
             names = list(values)
             marks = ", ".join("?" for _ in names)
             quoted = ", ".join(f'"{n}"' for n in names)
@@ -346,6 +343,13 @@ class ResultStore:
             )
             self.db.execute(f"INSERT INTO runs ({quoted}) VALUES ({marks})", [values[n] for n in names])
 
+    def _add_columns(self, names: Iterable[str]) -> None:
+        """Inside a write transaction: a column for each declared figure the table lacks."""
+        present = set(self.columns())
+        for name in names:
+            if name not in present:
+                self.db.execute(f'ALTER TABLE runs ADD COLUMN "{name}"')
+
     def update_metrics(self, run_id: int, metrics: dict[str, Any], declared: tuple[Statistic, ...]) -> sqlite3.Row:
         """Write a recorded run's new metrics and figure columns in one
         transaction (a meter measured it again); the updated row."""
@@ -354,10 +358,7 @@ class ResultStore:
         try:
             with self.db:
                 self.db.execute("BEGIN IMMEDIATE")
-                present = set(self.columns())
-                for name in columns:
-                    if name not in present:
-                        self.db.execute(f'ALTER TABLE runs ADD COLUMN "{name}"')
+                self._add_columns(columns)
                 assignments = ", ".join(f'"{name}" = ?' for name in values)
                 self.db.execute(f"UPDATE runs SET {assignments} WHERE id = ?", [*values.values(), run_id])
             updated = self.run(run_id)

@@ -30,15 +30,14 @@ from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 
-from harness import Instance, Parameter
-from harness.errors import HarnessError
+from harness import Instance
 from harness.interfaces import Policy, RolloutState
 from harness.ledger import InformationLedger
 from harness.models import DCC, ResolvedWeights, Weights, check_state_dict, load_state_dict, resolve_weights
 from harness.observations import neighbours_in_view, observe_dcc
 from harness.rollout import Action
 
-from .checkpoint import CheckpointSolver
+from .checkpoint import NETWORK_PARAMETERS, CheckpointSolver, pick_device
 
 if TYPE_CHECKING:
     import torch
@@ -52,24 +51,6 @@ METHOD_ACTIONS = np.array([Action.UP, Action.DOWN, Action.LEFT, Action.RIGHT, Ac
 #: ``TO_METHOD[code]``: the methods' index of a ``harness.rollout.Action`` code.
 TO_METHOD = np.argsort(METHOD_ACTIONS)
 VIEW_RADIUS = 4
-
-NETWORK_PARAMETERS = {
-    "weights": Parameter("", "checkpoint file (empty: the copy `harness models fetch NAME` stored)"),
-    "device": Parameter(
-        "auto", "where the network runs: auto (cuda when present), cpu or cuda", choices=("auto", "cpu", "cuda")
-    ),
-}
-
-
-def pick_device(owner: str, choice: str) -> torch.device:
-    """The torch device of a ``device`` parameter; ``cuda`` without one is one line."""
-    import torch
-
-    if choice == "auto":
-        choice = "cuda" if torch.cuda.is_available() else "cpu"
-    if choice == "cuda" and not torch.cuda.is_available():
-        raise HarnessError(f"policy {owner}: parameter device=cuda, but torch sees no CUDA device")
-    return torch.device(choice)
 
 
 def disclose_messages(ledger: InformationLedger, receives: np.ndarray, positions: np.ndarray, t: int) -> int:

@@ -47,8 +47,8 @@ from harness.models import EPH, resolve_weights
 from harness.rollout import DELTAS, Collisions, Rollout, rollout, step_limit
 from harness.search import DeadlineExceeded, astar
 
-from .checkpoint import CheckpointSolver
-from .dcc import METHOD_ACTIONS, NETWORK_PARAMETERS, VIEW_RADIUS, DCCPolicy
+from .checkpoint import NETWORK_PARAMETERS, CheckpointSolver
+from .dcc import METHOD_ACTIONS, VIEW_RADIUS, DCCPolicy
 
 if TYPE_CHECKING:
     import torch

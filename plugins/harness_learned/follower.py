@@ -51,7 +51,6 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from harness import Instance, Parameter
-from harness.errors import HarnessError
 from harness.interfaces import Policy, RolloutState
 from harness.ledger import InformationLedger
 from harness.model import GridMap
@@ -60,11 +59,9 @@ from harness.observations import observe_follower
 from harness.rollout import Action, Collisions
 from harness.search import distance_table
 
-from .checkpoint import CheckpointSolver
+from .checkpoint import NETWORK_PARAMETERS, CheckpointSolver, pick_device
 
 if TYPE_CHECKING:
-    import torch
-
     from .nets.follower import FollowerLiteNet
 
 __version__ = "0.1.0"
@@ -167,10 +164,7 @@ class FollowerLite(Policy):
     radius = VIEW_RADIUS
     weights = FOLLOWER_LITE
     parameters = {
-        "weights": Parameter("", "checkpoint file (empty: the copy `harness models fetch follower-lite` stored)"),
-        "device": Parameter(
-            "auto", "where the network runs: auto (cuda when present), cpu or cuda", choices=("auto", "cpu", "cuda")
-        ),
+        **NETWORK_PARAMETERS,
         "sample": Parameter(False, "sample each action from the network's distribution instead of the best one"),
         "static_cost": Parameter(True, "plan on the static cost map (config.json's use_static_cost)"),
         "dynamic_cost": Parameter(True, "plan with the congestion heat map (config.json's use_dynamic_cost)"),
@@ -181,7 +175,7 @@ class FollowerLite(Policy):
         refused (one line) before any run."""
         super().__init__(**params)
         self.checkpoint: ResolvedWeights = resolve_weights(FOLLOWER_LITE, self.params["weights"])
-        self._device = _device(self.params["device"])
+        self._device = pick_device(self.name, self.params["device"])
         self._net: FollowerLiteNet = _network(self.checkpoint).to(self._device)
 
     def reset(self, instance: Instance, seed: int) -> None:
@@ -242,16 +236,6 @@ class FollowerLite(Policy):
             else:
                 chosen = logits.argmax(dim=1)
         return chosen.cpu().numpy().astype(np.int64)
-
-
-def _device(choice: str) -> torch.device:
-    import torch
-
-    if choice == "auto":
-        choice = "cuda" if torch.cuda.is_available() else "cpu"
-    if choice == "cuda" and not torch.cuda.is_available():
-        raise HarnessError("policy follower-lite: parameter device=cuda, but torch sees no CUDA device")
-    return torch.device(choice)
 
 
 def _network(checkpoint: ResolvedWeights) -> FollowerLiteNet:

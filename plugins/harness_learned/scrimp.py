@@ -46,14 +46,13 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from harness import Instance, Parameter
-from harness.errors import HarnessError
 from harness.interfaces import Policy, RolloutState
 from harness.ledger import InformationLedger
 from harness.models import SCRIMP, check_state_dict, load_state_dict, resolve_weights
 from harness.observations import goal_vector, observe_scrimp
 from harness.rollout import DELTAS, Action, step
 
-from .checkpoint import CheckpointSolver
+from .checkpoint import NETWORK_PARAMETERS, CheckpointSolver, pick_device
 
 if TYPE_CHECKING:
     import torch
@@ -151,10 +150,7 @@ class Scrimp(Policy):
     radius = RADIUS
     weights = SCRIMP
     parameters = {
-        "weights": Parameter("", "checkpoint file (net_checkpoint.pkl; empty: the copy `harness models fetch` stored)"),
-        "device": Parameter(
-            "auto", "where the network runs: auto (cuda when present), cpu or cuda", choices=("auto", "cpu", "cuda")
-        ),
+        **NETWORK_PARAMETERS,
         "tie_break": Parameter(
             True, "settle agents contesting a cell by the team's summed values (central: metered as global)"
         ),
@@ -166,7 +162,7 @@ class Scrimp(Policy):
         refused (one line) before any run."""
         super().__init__(**params)
         self.resolved = resolve_weights(SCRIMP, self.params["weights"])
-        self._device = _device(self.params["device"])
+        self._device = pick_device(self.name, self.params["device"])
         self._net = _network(str(self.resolved.path), self.resolved.sha256, str(self._device))
 
     def reset(self, instance: Instance, seed: int) -> None:
@@ -231,16 +227,6 @@ class Scrimp(Policy):
             return out.value_ex.sum(dim=1).cpu().numpy()
 
         return value
-
-
-def _device(choice: str) -> torch.device:
-    import torch
-
-    if choice == "auto":
-        choice = "cuda" if torch.cuda.is_available() else "cpu"
-    if choice == "cuda" and not torch.cuda.is_available():
-        raise HarnessError("policy scrimp: parameter device=cuda, but torch sees no CUDA device")
-    return torch.device(choice)
 
 
 @lru_cache(maxsize=2)
