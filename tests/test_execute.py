@@ -180,10 +180,32 @@ def test_fault_ends_with_exit_1_after_the_report(stored: Path, stalling: None) -
         (("--executor-param", "speed=3", *DRY), "executor dry-run: unknown parameter 'speed' (known: initial_heading)"),
         (("--solution", "x.txt", *DRY), "--solution needs --map FILE, --scen FILE and --agents N"),
         (("--run", "1", *DRY), "give RESULTS and --run ID together to execute a stored run"),
+        (
+            ("--solution", "x.txt", "--distributed", *DRY),
+            "--distributed plans now: give --solver icmapf (a stored run or solution is planned already)",
+        ),
+        (
+            ("--solver", "pp", "--distributed", *DRY),
+            "--distributed: pp has no ROS 2 transport for its agents (icmapf has)",
+        ),
+        (
+            ("--solver", "icmapf", "--distributed", "--param", "transport=in-process", *DRY),
+            "--distributed plans with transport=ros, not --param transport=in-process",
+        ),
     ],
 )
 def test_one_line_errors(args: tuple[str, ...], line: str) -> None:
     user_error(harness("execute", *args), line)
+
+
+def test_distributed_without_rclpy_says_what_to_install(monkeypatch: pytest.MonkeyPatch) -> None:
+    find_spec = importlib.util.find_spec
+    monkeypatch.setattr(importlib.util, "find_spec", lambda name, *a: None if name == "rclpy" else find_spec(name, *a))
+    user_error(
+        harness("execute", "--solver", "icmapf", "--distributed", *DRY),
+        "--distributed needs rclpy, which is not installed: "
+        "pip install 'mapf-harness[ros]', then run harness robots setup",
+    )
 
 
 def test_unknown_executor_and_bad_option_value(stored: Path) -> None:

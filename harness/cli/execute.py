@@ -11,6 +11,9 @@ freshly planned run is stored with it (the store's ``executions`` table).
 Planning messages are the ledger's disclosures: each is one message from the
 coordinator to one agent (an alert with its constraints), and its items are the
 run's IU. A plan read from a solution file has no ledger: both are unknown.
+With ``--distributed`` the plan is made with each agent its own ROS 2 node
+(IC-MAPF's ``transport=ros``), and the report adds ``planning_heard``: the
+alerts and IU the agent nodes counted in the messages they received.
 
 A fault (the executor's report is not completed) ends with exit code 1 after
 the report is printed: the plan and the command were fine, the execution was not.
@@ -64,6 +67,7 @@ class Plan:
         run_id: int | None = None,
     ) -> None:
         self.instance, self.paths, self.ledger, self.store, self.run_id = instance, paths, ledger, store, run_id
+        self.heard: dict[str, int] | None = None  # planned distributed: what the agent nodes counted
 
 
 @click.command("execute")
@@ -91,6 +95,7 @@ class Plan:
 @click.option("--robots", type=int, help="With --print-discovery-config: how many robots.")
 @click.option("--server-ip", "server_ips", multiple=True, help="Discovery Server address (one, or one per robot).")
 @click.option("--fault", "faults", multiple=True, help="Inject a fault KIND:ROBOT@STEP in the simulation; repeatable.")
+@click.option("--distributed", is_flag=True, help="With --solver: each robot's agent plans as its own ROS 2 node.")
 @click.option("--json", "as_json", is_flag=True, help="Print the report as one JSON object.")
 def command(
     results: str | None,
@@ -117,6 +122,7 @@ def command(
     robots: int | None,
     server_ips: tuple[str, ...],
     faults: tuple[str, ...],
+    distributed: bool,
     as_json: bool,
 ) -> None:
     """Execute one plan in lockstep and print the hardware tables; exit 1 on a fault."""
@@ -133,6 +139,10 @@ def command(
         if given
     ]
     inputs += ["--solver"] if solver else []
+    if distributed and not solver:
+        raise HarnessError(
+            "--distributed plans now: give --solver icmapf (a stored run or solution is planned already)"
+        )
     if len(inputs) != 1:
         found = " and ".join(inputs) if inputs else "none"
         raise HarnessError(
@@ -141,12 +151,19 @@ def command(
     if solution:
         plan = _from_solution(solution, map_name, scen, agents)
     elif solver:
+        param_pairs = _distributed(solver, param_pairs) if distributed else param_pairs
         planning = (dataset, map_name, scen, scen_type, agents, seed, time_limit, memory_limit)
         plan = _planned(solver, param_pairs, out, *planning)
     else:
         plan = _stored(results, run_id)
     if live:
         _confirmed(len(plan.paths), confirm)
+    if plan.heard is not None and plan.ledger is not None:
+        heard = plan.heard
+        _say(
+            f"Planned over ROS 2: the agent nodes heard {heard['planning_messages']} alerts with "
+            f"{heard['information_units']} IU (the ledger: {len(plan.ledger)}, {plan.ledger.information_units})"
+        )
     _say(
         f"Executing {plan.instance.provenance.label} on {executor_name} ({_mode(sim, live)}): {len(plan.paths)} robots"
     )
@@ -180,17 +197,18 @@ def _check_mode(sim: str | None, live: bool, faults: tuple[str, ...], in_the_lab
     if live and faults:
         raise HarnessError("--fault is for the simulators; --live injects none")
     if sim == "ros" or live:
-        _check_ros("--live" if live else "--sim ros")
+        _check_ros("--live" if live else "--sim ros", ("rclpy", "irobot_create_msgs"))
     for fault in faults:
         if not FAULT.match(fault):
             raise HarnessError(f"--fault {fault!r}: expected KIND:ROBOT@STEP, such as silent:2@5")
 
 
-def _check_ros(mode: str) -> None:
-    """``--sim ros`` and ``--live`` need rclpy (the ros extra) and irobot_create_msgs (``harness robots setup``)."""
+def _check_ros(mode: str, modules: tuple[str, ...]) -> None:
+    """``--sim ros`` and ``--live`` need rclpy (the ros extra) and irobot_create_msgs (``harness robots setup``);
+    ``--distributed`` needs rclpy."""
     import importlib.util
 
-    for module in ("rclpy", "irobot_create_msgs"):
+    for module in modules:
         try:
             found = importlib.util.find_spec(module) is not None
         except (ImportError, ValueError):
@@ -282,7 +300,16 @@ def _stored(results: str | None, run_id: int | None) -> Plan:
     if run.paths is None:
         raise HarnessError(f"{results}: run {run_id} has no solution to execute (status {run.row['status']})")
     paths = _checked(run.instance, run.paths, f"{results}: run {run_id}")
-    return Plan(run.instance, paths, run.ledger, Path(results), run_id)
+    plan = Plan(run.instance, paths, run.ledger, Path(results), run_id)
+    plan.heard = _heard(json.loads(run.row["stats"] or "{}"))
+    return plan
+
+
+def _heard(stats: dict[str, Any]) -> dict[str, int] | None:
+    """What a run planned over ROS 2 (``transport=ros``) counted at its agent nodes; None for any other run."""
+    if "alerts_heard" not in stats:
+        return None
+    return {"planning_messages": int(stats["alerts_heard"]), "information_units": int(stats["iu_heard"])}
 
 
 def _from_solution(solution: str, map_file: str | None, scen_file: str | None, agents: str | None) -> Plan:
@@ -295,6 +322,18 @@ def _from_solution(solution: str, map_file: str | None, scen_file: str | None, a
     if len(paths) != count:
         raise HarnessError(f"{solution}: has {len(paths)} agents, --agents says {count}")
     return Plan(instance, _checked(instance, paths, solution), None)
+
+
+def _distributed(solver: str, param_pairs: tuple[str, ...]) -> tuple[str, ...]:
+    """The solver's parameters with ``transport=ros``: a solver that has no such transport cannot plan distributed."""
+    transport = plugins.SOLVERS.get(solver).parameters.get("transport")
+    if transport is None or "ros" not in (transport.choices or ()):
+        raise HarnessError(f"--distributed: {solver} has no ROS 2 transport for its agents (icmapf has)")
+    given = [pair for pair in param_pairs if pair.partition("=")[0].strip() == "transport"]
+    if any(pair.partition("=")[2].strip() != "ros" for pair in given):
+        raise HarnessError(f"--distributed plans with transport=ros, not --param {given[0]}")
+    _check_ros("--distributed", ("rclpy",))
+    return (*param_pairs, "transport=ros") if not given else param_pairs
 
 
 def _integer(option: str, text: str) -> int:
@@ -339,7 +378,9 @@ def _planned(
     paths = unpack_paths(row["solution"])
     if row["status"] != "solved" or paths is None:
         raise HarnessError(f"{solver} did not solve {chosen[0].provenance.label} ({row['status']}); nothing to execute")
-    return Plan(chosen[0], paths, unpack_ledger(row["ledger"]), Path(out), int(row["id"]))
+    plan = Plan(chosen[0], paths, unpack_ledger(row["ledger"]), Path(out), int(row["id"]))
+    plan.heard = _heard(json.loads(row["stats"] or "{}"))
+    return plan
 
 
 def _planning(kind: str, instance: Instance, row: object) -> None:
@@ -353,7 +394,9 @@ def _summary(plan: Plan, report: ExecutionReport) -> dict[str, Any]:
     details = report.details
     ledger = plan.ledger
     faults = details.get("faults") or [{"problem": problem} for problem in report.problems]
+    heard = {"planning_heard": plan.heard} if plan.heard is not None else {}
     return {
+        **heard,
         "robots": len(plan.paths),
         "makespan": max(costs(plan.paths, plan.instance.goals), default=0),
         "planning_messages": len(ledger) if ledger is not None else None,

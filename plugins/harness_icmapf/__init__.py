@@ -10,14 +10,16 @@ parameters and where the defaults come from.
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from typing import Any
 
 from harness import Instance, Parameter, Planner, SolveContext, Solver, SolverOutput, Statistic, hookimpl, plugins
 from harness.errors import HarnessError
 from harness.instances import obvious_infeasibility
+from harness.model import Cell
 from harness.search import DeadlineExceeded
 
+from .agent import Planning
 from .coordinator import Coordinator
 from .planner import SpaceTimeAStar
 from .settings import Policy, Reentry, Settings
@@ -66,6 +68,16 @@ class ICMAPF(Solver):
             choices=tuple(r.value for r in Reentry),
         ),
         "planner": Parameter("st-astar", "single-agent planner used by S1 and S4 (see `harness plugins`)"),
+        "transport": Parameter(
+            "in-process",
+            "where agents plan: in this process, or each as its own ROS 2 node reached over topics (ros extra)",
+            choices=("in-process", "ros"),
+        ),
+        "agent_nodes": Parameter(
+            "spawn",
+            "transport=ros: start one agent node process per agent here, or use nodes already running on the robots",
+            choices=("spawn", "running"),
+        ),
     }
     statistics = (
         Statistic(
@@ -93,6 +105,8 @@ class ICMAPF(Solver):
         Statistic("repairs", "repairs committed"),
         Statistic("iterations", "conflicts taken up (one repair or one deferral each)"),
         Statistic("initial_conflicts", "conflicts among the plans the agents made alone (S1)"),
+        Statistic("alerts_heard", "transport=ros: alert messages the agent nodes received (the ledger's disclosures)"),
+        Statistic("iu_heard", "transport=ros: IU in the alert messages the agent nodes received"),
     )
 
     def __init__(self, **params: Any) -> None:
@@ -104,17 +118,47 @@ class ICMAPF(Solver):
         proof = obvious_infeasibility(instance)
         if proof:
             return SolverOutput("infeasible", message=proof)
-        coordinator = Coordinator(
-            instance, self.planner(), context.ledger, self.settings, context.seed, context.deadline, context.stats
-        )
         try:
-            paths = coordinator.solve()
+            if self.params["transport"] == "ros":
+                paths, deferred = self._over_ros(instance, context)
+            else:
+                paths, deferred = self._coordinate(instance, context)
         except DeadlineExceeded:
             return SolverOutput("timeout", message="deadline passed while resolving conflicts")
         if paths is None:
-            deferred, phases = len(coordinator.deferred), context.stats["phases"]
+            phases = context.stats["phases"]
             return SolverOutput("unsolved", message=f"{deferred} agents still deferred after {phases} phases")
         return SolverOutput.solved(paths)
+
+    def _coordinate(
+        self, instance: Instance, context: SolveContext, agents: Sequence[Planning] | None = None
+    ) -> tuple[list[list[Cell]] | None, int]:
+        """The coordinator's run: the plans (None: unsolved) and how many agents stayed deferred."""
+        coordinator = Coordinator(
+            instance,
+            self.planner(),
+            context.ledger,
+            self.settings,
+            context.seed,
+            context.deadline,
+            context.stats,
+            agents,
+        )
+        return coordinator.solve(), len(coordinator.deferred)
+
+    def _over_ros(self, instance: Instance, context: SolveContext) -> tuple[list[list[Cell]] | None, int]:
+        """The same run with each agent its own ROS 2 node (``ros_agents``); what the nodes heard becomes stats."""
+        from .ros_agents import AgentNodes
+
+        nodes = AgentNodes(instance, self.params["planner"], context.deadline, self.params["agent_nodes"] == "spawn")
+        try:
+            outcome = self._coordinate(instance, context, nodes.agents)
+            heard = nodes.stop()
+        finally:
+            nodes.close()
+        context.stats["alerts_heard"] = sum(h.alerts for h in heard)
+        context.stats["iu_heard"] = sum(h.information_units for h in heard)
+        return outcome
 
 
 def _planner_class(name: str) -> type[Planner]:

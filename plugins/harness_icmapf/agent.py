@@ -10,6 +10,7 @@ from __future__ import annotations
 
 from collections import deque
 from dataclasses import dataclass, field
+from typing import Protocol
 
 from harness import Disclosure, Planner, PlanRequest
 from harness.model import Cell, GridMap
@@ -42,15 +43,44 @@ class Alert:
     rewind_to: int  # t_{j-r}
     window_end: int  # t_{j+r}
     to_goal: bool = False  # replan to the goal instead of back to the own plan at window_end
-    static: Disclosure | None = None  # cells to avoid over the window (S4.1)
+    static: tuple[Disclosure, ...] = ()  # cells to avoid over the window (S4.1): the conflict cells, then each round's
     forever: bool = False  # the static cells are agents resting at their goals: avoid them for good
     dynamic: tuple[Disclosure, ...] = ()  # other agents' sub-paths (S4.2), one disclosure each
 
 
+class Planning(Protocol):
+    """What the coordinator asks of an agent: an ``Agent`` in this process, or
+    one running as its own ROS 2 node (``ros_agents.RemoteAgent``)."""
+
+    def tell(self, disclosure: Disclosure) -> None:
+        """Deliver an alert (a ledger disclosure) to the agent."""
+        ...
+
+    def adopt(self, plan: list[Cell]) -> None:
+        """The coordinator committed ``plan`` as the agent's plan (its own path: no IU)."""
+        ...
+
+    def plan_alone(self, start_time: int = 0, deadline: float | None = None) -> list[Cell] | None: ...
+
+    def replan(self, alert: Alert, deadline: float | None = None) -> list[Cell] | None: ...
+
+    def parking_routes(self, t0: int, occupied: Disclosure, radius: int) -> list[list[Cell]]: ...
+
+    def yield_plan(self, t0: int, route: list[Cell], wait: int) -> list[Cell]: ...
+
+
 class Agent:
+    """An agent planning in this process, from its view only."""
+
     def __init__(self, view: AgentView, planner: Planner) -> None:
         self.view = view
         self.planner = planner
+
+    def tell(self, disclosure: Disclosure) -> None:
+        self.view.receive(disclosure)
+
+    def adopt(self, plan: list[Cell]) -> None:
+        self.view.plan = list(plan)
 
     def plan_alone(self, start_time: int = 0, deadline: float | None = None) -> list[Cell] | None:
         """S1: a plan from the static map and the agent's own start and goal only."""
@@ -64,20 +94,18 @@ class Agent:
     def replan(self, alert: Alert, deadline: float | None = None) -> list[Cell] | None:
         """S4.1/S4.2: replace the window of the own plan, obeying the alert."""
         v = self.view
-        for disclosure in (alert.static, *alert.dynamic):
-            if disclosure is not None:
-                v.receive(disclosure)
+        for disclosure in (*alert.static, *alert.dynamic):
+            v.receive(disclosure)
         t0 = alert.rewind_to
         start = at(v.plan, t0)
         to_goal = alert.to_goal or alert.window_end >= rest_time(v.plan)
         target = v.goal if to_goal else v.plan[alert.window_end]
-        forbidden: tuple[tuple[Cell, int, int | None], ...] = ()
-        if alert.static is not None:
-            # A cell's own time, when it has one, says until when to avoid it.
-            forbidden = tuple(
-                ((r, c), t0, None if alert.forever else (t if t >= 0 else alert.window_end))
-                for r, c, t in alert.static.cells()
-            )
+        # A cell's own time, when it has one, says until when to avoid it.
+        forbidden = tuple(
+            ((r, c), t0, None if alert.forever else (t if t >= 0 else alert.window_end))
+            for static in alert.static
+            for r, c, t in static.cells()
+        )
         moving = tuple(tuple(((r, c), t) for r, c, t in d.cells()) for d in alert.dynamic)
         request = PlanRequest(start, t0, target, park=to_goal, forbidden=forbidden, moving=moving)
         segment = self.planner.plan(v.grid, request, deadline)

@@ -20,7 +20,7 @@ from harness import Disclosure, InformationLedger, Instance, Planner
 from harness.model import Cell
 from harness.search import DeadlineExceeded
 
-from .agent import Agent, AgentView
+from .agent import Agent, AgentView, Planning
 from .detect import Conflict, Occupancy, at, detect, rest_time
 from .settings import Policy, Reentry, Settings
 from .tiers import Item, Repair, Told, manhattan
@@ -40,12 +40,13 @@ class Coordinator:
         seed: int,
         deadline: float,
         stats: dict[str, Any],
+        agents: Sequence[Planning] | None = None,
     ) -> None:
         self.instance, self.grid, self.ledger, self.settings = instance, instance.grid, ledger, settings
         self.rng = random.Random(seed)
         self.deadline = deadline
         self.stats = stats
-        self.agents = [
+        self.agents: Sequence[Planning] = agents or [
             Agent(AgentView(instance.grid, a, s, g), planner)
             for a, (s, g) in enumerate(zip(instance.starts, instance.goals))
         ]
@@ -72,7 +73,7 @@ class Coordinator:
             path = agent.plan_alone(0, self.deadline)
             if path is None:
                 return None
-            agent.view.plan = path
+            agent.adopt(path)
             paths.append(path)
         self.occupancy = Occupancy(paths)
         self.stats["initial_conflicts"] = len(detect(paths))
@@ -166,7 +167,9 @@ class Coordinator:
 
     def disclose(self, agent: int, kind: str, items: Sequence[Item]) -> Disclosure:
         """An alert to ``agent``, stamped with the time of the conflict being resolved."""
-        return self.ledger.disclose(agent, kind, items, at=self._alert_time)
+        disclosure = self.ledger.disclose(agent, kind, items, at=self._alert_time)
+        self.agents[agent].tell(disclosure)
+        return disclosure
 
     def commit(self, agent: int, path: list[Cell]) -> None:
         self._commit(agent, path)
@@ -180,7 +183,7 @@ class Coordinator:
 
     def _commit(self, agent: int, path: list[Cell], count: bool = True) -> None:
         self.occupancy.replace(agent, path)
-        self.agents[agent].view.plan = list(path)
+        self.agents[agent].adopt(path)
         if count:
             self.repairs[agent] += 1
             self.stats["repairs"] += 1

@@ -15,14 +15,12 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, ClassVar, Protocol
 
-import numpy as np
-
 from harness import Disclosure, Instance
 from harness.errors import HarnessError
 from harness.model import Cell, GridMap
 from harness.search import ReservationTable
 
-from .agent import Agent, Alert
+from .agent import Alert, Planning
 from .detect import Conflict, Occupancy, at, rest_time
 from .joint import joint_astar
 from .planner import box_cells, reserve_subpaths
@@ -72,7 +70,7 @@ class Workspace(Protocol):
     grid: GridMap
     settings: Settings
     occupancy: Occupancy
-    agents: list[Agent]
+    agents: Sequence[Planning]
     deferred: set[int]
     deadline: float
 
@@ -146,7 +144,7 @@ class StaticTier(Tier):
         rounds = told.static_rounds
         known = {(r, c) for d in rounds for r, c, _ in d.cells()}
         for _ in range(workspace.settings.static_rounds * repair.scale):
-            points = replan_window(workspace, repair, merged(rounds))
+            points = replan_window(workspace, repair, rounds)
             if points is None:
                 return True
             fresh = unknown_collision_cells(points, known)
@@ -177,7 +175,7 @@ class DynamicTier(Tier):
         for _ in range(settings.dynamic_rounds * repair.scale):
             for other in sorted(current):  # only the agents in the way now
                 self._share(repair, told, workspace, other, reach)
-            points = replan_window(workspace, repair, static, told.subpaths)
+            points = replan_window(workspace, repair, [static], told.subpaths)
             if points is None:
                 return True
             told.hits = {other for _, _, other in points}
@@ -357,7 +355,7 @@ def conflict_cells(repair: Repair, told: Told, workspace: Workspace) -> Disclosu
 
 
 def replan_window(
-    workspace: Workspace, repair: Repair, static: Disclosure, dynamic: Sequence[Disclosure] = ()
+    workspace: Workspace, repair: Repair, static: Sequence[Disclosure], dynamic: Sequence[Disclosure] = ()
 ) -> list[Collision] | None:
     """Replan back onto the own plan at the window's end, then (if that fails)
     to the goal; commit the first candidate re-simulation finds sound and
@@ -366,7 +364,12 @@ def replan_window(
     points: list[Collision] = []
     for to_goal in (True,) if repair.forever else (False, True):
         alert = Alert(
-            rewind_to=t0, window_end=end, to_goal=to_goal, static=static, forever=repair.forever, dynamic=tuple(dynamic)
+            rewind_to=t0,
+            window_end=end,
+            to_goal=to_goal,
+            static=tuple(static),
+            forever=repair.forever,
+            dynamic=tuple(dynamic),
         )
         candidate = workspace.agents[agent].replan(alert, workspace.deadline)
         if candidate is None:
@@ -387,14 +390,6 @@ def unknown_collision_cells(points: list[Collision], known: set[Cell]) -> dict[C
         if cell not in known:
             fresh[cell] = (other, max(t + 1, fresh.get(cell, (0, 0))[1]))
     return fresh
-
-
-def merged(disclosures: list[Disclosure]) -> Disclosure:
-    """One view of several static disclosures: the agent avoids all their cells."""
-    if len(disclosures) == 1:
-        return disclosures[0]
-    first = disclosures[0]
-    return Disclosure(first.recipient, first.kind, np.concatenate([d.items for d in disclosures]))
 
 
 def sound(workspace: Workspace, agent: int, candidate: list[Cell], t0: int, end: int) -> bool:

@@ -244,7 +244,8 @@ def test_bad_parameters_are_refused_when_the_solver_is_built(params: dict[str, A
 
 
 def test_settings_are_built_by_field_name_from_the_parameters() -> None:
-    assert {f.name for f in fields(Settings)} == set(ICMAPF.parameters) - {"planner"}
+    # the planner and where agents run (transport, agent_nodes) are not coordination settings
+    assert {f.name for f in fields(Settings)} == set(ICMAPF.parameters) - {"planner", "transport", "agent_nodes"}
     solver = ICMAPF(rewind=5, joint_budget=7, policy="farthest", reenter="after", try_other=False)
     settings = Settings.from_params(solver.params)
     assert settings == solver.settings
@@ -255,7 +256,8 @@ def test_settings_are_built_by_field_name_from_the_parameters() -> None:
 def test_every_statistic_written_is_declared() -> None:
     inst = corridor_swap(4)  # goes all the way to the joint tier
     stats = solve(inst).stats
-    assert set(stats) == {s.name for s in ICMAPF.statistics}
+    over_ros = {"alerts_heard", "iu_heard"}  # written only with transport=ros (tests/test_distributed.py)
+    assert set(stats) == {s.name for s in ICMAPF.statistics} - over_ros
     assert set(stats["resolved_by_tier"]) | set(stats["attempts_by_tier"]) <= set(TIER_ORDER)
 
 

@@ -1,0 +1,190 @@
+"""``transport = "ros"``: every agent plans in its own ROS 2 node and hears only its alerts.
+
+The ROS tests run in a loopback-only network namespace with a random domain
+(harness.testing.ros) and skip with the reason where rclpy or root is missing
+(failing instead under HARNESS_REQUIRE_ROS=1). The independent fact each
+checks against is the in-process run of the same instance and seed: the same
+plans and the same ledger, and the counts the agent nodes made from the
+messages they received equal to that ledger's, agent by agent and kind by kind.
+"""
+
+from __future__ import annotations
+
+import json
+import sqlite3
+import subprocess
+import sys
+import time
+from collections import Counter
+from typing import Any
+
+import numpy as np
+
+from harness import Disclosure, InformationLedger, Instance, SolveContext, plugins
+from harness.testing import ros
+from harness.testing.ros import Loopback
+from harness_icmapf import agent_node, wire
+
+ros_loopback = ros.ros_loopback
+
+#: Six agents on the builtin 8x8 maze, generated with seed 28: every tier resolves a conflict (yield 1,
+#: static 2, dynamic 1, joint 1), so every request of the wire is exercised; 85 alerts, 655 IU.
+MAZE = ("maze-8-8", 6, 28)
+
+
+def _maze() -> Instance:
+    return plugins.DATASETS.get("builtin")().generated(*MAZE)
+
+
+def _solve(instance: Instance, **params: Any) -> tuple[Any, InformationLedger, dict[str, Any]]:
+    solver = plugins.SOLVERS.get("icmapf")(**params)
+    ledger, stats = InformationLedger(len(instance.starts)), {}
+    context = SolveContext(ledger=ledger, seed=0, deadline=time.monotonic() + 120, stats=stats, time_limit=120)
+    return solver.solve(instance, context), ledger, stats
+
+
+def _record(ledger: InformationLedger) -> list[list[Any]]:
+    return [[d.recipient, d.kind, d.at, d.items.tolist()] for d in ledger]
+
+
+def every_tier_over_ros() -> dict[str, Any]:
+    """The maze instance planned with agent nodes (a test body, in the namespace), and what each node heard."""
+    from harness_icmapf import ICMAPF
+    from harness_icmapf.ros_agents import AgentNodes
+
+    instance, solver = _maze(), ICMAPF()
+    ledger, stats = InformationLedger(len(instance.starts)), {}
+    context = SolveContext(ledger=ledger, seed=0, deadline=time.monotonic() + 120, stats=stats, time_limit=120)
+    nodes = AgentNodes(instance, "st-astar", context.deadline, spawn=True)
+    try:
+        paths, _ = solver._coordinate(instance, context, nodes.agents)
+        heard = [h.to_json() for h in nodes.stop()]
+    finally:
+        nodes.close()
+    exited = [p.returncode for p in nodes.processes]
+    return {
+        "paths": paths,
+        "ledger": _record(ledger),
+        "heard": heard,
+        "resolved": stats["resolved_by_tier"],
+        "exited": exited,
+    }
+
+
+def nodes_already_running() -> dict[str, Any]:
+    """Agent nodes started by hand, as on the robots, then lab problem 1 planned with ``agent_nodes=running``."""
+    command = [sys.executable, "-m", "harness_icmapf.agent_node", "--namespace"]
+    started = [subprocess.Popen([*command, f"robot{r + 1}"], stdout=subprocess.PIPE, text=True) for r in range(5)]
+    for process in started:
+        assert process.stdout is not None and process.stdout.readline().strip() == "ready"
+    output, ledger, stats = _solve(_lab(1), transport="ros", agent_nodes="running")
+    codes = []
+    for process in started:  # the stop message ends each node
+        codes.append(process.wait(timeout=20))
+    return {"status": output.status, "ledger": _record(ledger), "stats": stats, "codes": codes}
+
+
+def lab_on_the_cli() -> dict[str, Any]:
+    """``harness run --param transport=ros`` on the five lab problems, and ``harness execute --distributed``."""
+    import os
+    import tempfile
+
+    from harness.testing.fixtures import harness
+
+    os.environ["HARNESS_DATA_DIR"] = tempfile.mkdtemp()
+    out = os.path.join(tempfile.mkdtemp(), "lab.db")
+    ran = harness("run", "--solver", "icmapf", "--dataset", "lab", "--scen", "1:5", "--param", "transport=ros",
+                  "--out", out, "--json")  # fmt: skip
+    assert ran.exit_code == 0, ran.output
+    runs = [json.loads(line) for line in ran.stdout.splitlines()]
+    with sqlite3.connect(out) as db:
+        stats = dict(db.execute("SELECT id, stats FROM runs"))
+    for run in runs:
+        run["stats"] = json.loads(stats[run["id"]])
+    done = harness("execute", "--solver", "icmapf", "--scen", "1", "--distributed", "--sim", "ros",
+                   "--out", out, "--json")  # fmt: skip
+    assert done.exit_code == 0, done.output
+    return {"runs": runs, "execute": json.loads(done.stdout), "said": done.stderr}
+
+
+def _lab(scen: int) -> Instance:
+    from harness.selection import Selection, instances
+
+    dataset = plugins.DATASETS.get("lab")()
+    selection = Selection(maps=[dataset.default_map], agents=[5], scen_type="random", scens=[scen], seed=0)
+    return instances(dataset, selection, lambda line: None)[0]
+
+
+def _by_kind(disclosures: list[Disclosure]) -> dict[str, int]:
+    counts: Counter[str] = Counter()
+    for d in disclosures:
+        counts[d.kind] += d.information_units
+    return dict(counts)
+
+
+def test_every_tier_over_ros_plans_as_in_process_and_each_node_heard_its_ledger_share(ros_loopback: Loopback) -> None:
+    got = ros_loopback.run(every_tier_over_ros, timeout=150)
+    output, ledger, stats = _solve(_maze())
+    assert output.status == "solved"
+    assert all(n > 0 for n in got["resolved"].values()) and set(got["resolved"]) == {
+        "yield",
+        "static",
+        "dynamic",
+        "joint",
+    }
+    assert got["paths"] == [[list(c) for c in p] for p in output.paths]
+    assert got["ledger"] == _record(ledger)  # the same disclosures, in the same order, to the same agents
+    heard = got["heard"]
+    assert len(heard) == 6
+    for agent, counted in enumerate(heard):
+        addressed = ledger.addressed_to(agent)
+        assert counted["alerts"] == len(addressed)
+        assert counted["information_units"] == sum(d.information_units for d in addressed)
+        assert counted["by_kind"] == _by_kind(addressed)
+    assert sum(h["information_units"] for h in heard) == ledger.information_units == 655
+    assert sum(h["alerts"] for h in heard) == len(ledger) == 85
+    assert got["exited"] == [0] * 6
+
+
+def test_agent_nodes_started_on_the_robots_are_used_and_stopped(ros_loopback: Loopback) -> None:
+    got = ros_loopback.run(nodes_already_running, timeout=120)
+    output, ledger, _ = _solve(_lab(1))
+    assert got["status"] == output.status == "solved"
+    assert got["ledger"] == _record(ledger) and len(ledger) > 0
+    assert got["stats"]["alerts_heard"] == len(ledger) and got["stats"]["iu_heard"] == ledger.information_units
+    assert got["codes"] == [0] * 5
+
+
+def test_lab_problems_over_ros_on_the_cli_count_what_the_ledger_counts(ros_loopback: Loopback) -> None:
+    ros.require_ros("irobot_create_msgs")
+    got = ros_loopback.run(lab_on_the_cli, timeout=240)
+    assert [r["status"] for r in got["runs"]] == ["solved"] * 5
+    for run in got["runs"]:
+        _, ledger, _ = _solve(_lab(run["scen"]))
+        assert run["stats"]["alerts_heard"] == len(ledger)
+        assert run["stats"]["iu_heard"] == run["information_units"] == ledger.information_units
+    assert sum(r["stats"]["iu_heard"] for r in got["runs"]) > 0  # some problem needed alerts
+    report = got["execute"]
+    first = got["runs"][0]
+    assert report["planning_heard"] == {
+        "planning_messages": first["stats"]["alerts_heard"],
+        "information_units": first["information_units"],
+    }
+    assert report["status"] == "completed" and report["execution_messages"] == 5 * report["makespan"]
+    assert "the agent nodes heard" in got["said"]
+
+
+def test_wire_carries_a_disclosure_and_a_map_unchanged() -> None:
+    items = np.array([[2, 3, 4, 5], [1, 0, 0, -1]], dtype=np.int32)
+    disclosure = Disclosure(0, "dynamic-subpath", items, 7)
+    message = wire.decode(wire.encode(wire.Op.ALERT, **wire.alert_fields(disclosure, 3)))
+    assert message["op"] == "alert" and message["id"] == 3
+    back = wire.disclosure_of(message, 0)
+    assert back.kind == disclosure.kind and back.at == 7 and np.array_equal(back.items, items)
+    grid = _maze().grid
+    assert np.array_equal(wire.grid_of(grid.name, wire.grid_rows(grid)).free, grid.free)
+
+
+def test_an_agent_node_holds_nothing_of_the_coordinator() -> None:
+    """The node's module reaches neither the coordinator nor other agents' plans (the information boundary)."""
+    assert not {"Coordinator", "Occupancy", "detect", "ros_agents"} & set(vars(agent_node))
