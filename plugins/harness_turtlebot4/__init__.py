@@ -51,7 +51,7 @@ class TurtleBot4(Executor):
             0.5, "odometry noise: yaw standard deviation per sample (degrees)", minimum=0.0, maximum=10.0
         ),
         "slip": Parameter(
-            0.013, "wheel slip: standard deviation of each wheel's speed error", minimum=0.0, maximum=0.2
+            0.0175, "wheel slip: standard deviation of each wheel's speed error", minimum=0.0, maximum=0.2
         ),
         "seed": Parameter(0, "seed for noise and slip", minimum=0),
         "faults": Parameter("", "faults to inject, a comma list of KIND:ROBOT@STEP (silent, drift, loss, crash)"),
@@ -109,7 +109,7 @@ def _faults(text: str, robots: int, steps: int) -> list[Fault]:
 def report(lockstep: Lockstep, outcome: Outcome, paths: Sequence[Path], **extra: Any) -> ExecutionReport:
     """The ExecutionReport of a lockstep run; ``extra`` goes into its details."""
     trace = [[position(p, t) for p in paths] for t in range(outcome.steps + 1)]
-    position_cm, heading_deg = lockstep.errors(outcome.poses)
+    position_cm, heading_deg = lockstep.errors(outcome)
     details = {
         "execution_time_s": round(sum(outcome.step_times), 3),
         "step_times_s": [round(t, 3) for t in outcome.step_times],

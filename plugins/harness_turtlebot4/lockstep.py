@@ -63,6 +63,9 @@ class Outcome:
     poses: list[Pose]
     faults: list[dict[str, Any]] = field(default_factory=list)
     problems: list[str] = field(default_factory=list)
+    #: Every robot's world pose at the end of each completed step, and the heading it should have had then.
+    step_poses: list[list[Pose]] = field(default_factory=list)
+    step_headings: list[list[float]] = field(default_factory=list)
 
 
 def world(cell: Cell, cell_size: float) -> tuple[float, float]:
@@ -89,6 +92,8 @@ class Lockstep:
         self.current: int | None = None  # the robot whose link is being called
         self.step = 0
         self.messages = 0
+        self.step_poses: list[list[Pose]] = []
+        self.step_headings: list[list[float]] = []
 
     def run(self) -> Outcome:
         times: list[float] = []
@@ -103,13 +108,15 @@ class Lockstep:
                 began = self.clock.now()
                 self._step(step)
                 times.append(self.clock.now() - began)
+                self.step_poses.append(self._poses())
+                self.step_headings.append(list(self.headings))
         except _Fault as fault:
             return self._stop(fault, times)
         except LinkDown as down:
             return self._stop(_Fault("crash", self.current, f"link down: {down}"), times)
         except KeyboardInterrupt:
             return self._stop(_Fault("interrupt", self.current, "interrupted (Ctrl-C)"), times)
-        return Outcome(True, len(times), self.messages, times, self._poses())
+        return self._outcome(Outcome(True, len(times), self.messages, times, self._poses()))
 
     def _step(self, step: int) -> None:
         self.step = step
@@ -183,7 +190,11 @@ class Lockstep:
             "poses": [self._pose_entry(r, p) for r, p in enumerate(poses)],
         }
         problem = f"step {self.step}: {who} {fault.kind}: {fault.why}; every robot sent zero velocity"
-        return Outcome(False, len(times), self.messages, times, poses, [entry], [problem])
+        return self._outcome(Outcome(False, len(times), self.messages, times, poses, [entry], [problem]))
+
+    def _outcome(self, outcome: Outcome) -> Outcome:
+        outcome.step_poses, outcome.step_headings = self.step_poses, self.step_headings
+        return outcome
 
     def _poses(self) -> list[Pose]:
         """Every robot's world pose now (the last one known for a robot that cannot be read)."""
@@ -206,14 +217,23 @@ class Lockstep:
             "planned": list(position(self.plan[r], self.step)),
         }
 
-    def errors(self, poses: Sequence[Pose]) -> tuple[float, float]:
-        """Mean position error (cm) and heading error (degrees) of ``poses`` against the goals."""
-        pos, head = 0.0, 0.0
-        for r, pose in enumerate(poses):
-            gx, gy = world(self.plan[r][-1], self.s.cell_size)
-            pos += math.hypot(pose.x - gx, pose.y - gy) * 100
-            head += abs(math.degrees(wrap(pose.yaw - self.headings[r])))
-        return pos / len(poses), head / len(poses)
+    def errors(self, outcome: Outcome) -> tuple[float, float]:
+        """Mean position error (cm) and heading error (degrees) over every robot and
+        completed step: the pose at the step's end against its planned cell and
+        heading (the paper's "stepwise deviations from planned poses"). A run that
+        completed no step is measured at its final poses."""
+        if not outcome.step_poses:
+            steps = [(len(self.plan[0]) - 1, outcome.poses, self.headings)] if self.plan else []
+        else:
+            steps = [(t + 1, p, h) for t, (p, h) in enumerate(zip(outcome.step_poses, outcome.step_headings))]
+        pos, head, count = 0.0, 0.0, 0
+        for step, poses, headings in steps:
+            for r, pose in enumerate(poses):
+                gx, gy = world(position(self.plan[r], step), self.s.cell_size)
+                pos += math.hypot(pose.x - gx, pose.y - gy) * 100
+                head += abs(math.degrees(wrap(pose.yaw - headings[r])))
+                count += 1
+        return (pos / count, head / count) if count else (0.0, 0.0)
 
 
 def _distance_to_segment(p: tuple[float, float], a: tuple[float, float], b: tuple[float, float]) -> float:

@@ -51,7 +51,7 @@ from .model import CREATE3, Limits, Pose, RobotModel
 SUMMARY_PREFIX = "TURTLEBOT4-SIM "
 SYNC_TOPIC = "/sync_barrier"
 ACK_TOPIC = "/sim_ack"  # the executor's "done with this period" (its clock's time), simulation only
-HOLD_S = 1.0  # wall seconds the simulator waits for the executor's acknowledgement of a period
+HOLD_S = 10.0  # wall seconds the simulator waits for the executor's acknowledgement of a period (a loaded host)
 REPEAT_S = 0.01  # wall seconds between repeats of /clock while waiting for it
 # No parameter services or rosout: every spin waits on fewer entities, which keeps the
 # host's control loop within a tick of the simulated clock at high speedups.

@@ -43,8 +43,50 @@ def both_simulators() -> dict[str, Any]:
 
 
 def faults() -> dict[str, Any]:
-    """A silent robot and a crashed robot, one run each, on the ROS simulator."""
-    return {"silent": _execute("ros", faults="silent:1@1"), "crash": _execute("ros", faults="crash:2@1")}
+    """Each injectable fault, one run each, on the ROS simulator."""
+    return {
+        "silent": _execute("ros", faults="silent:1@1"),
+        "crash": _execute("ros", faults="crash:2@1"),
+        "drift": _execute("ros", faults="drift:3@2"),
+        "loss": _execute("ros", faults="loss:0@2"),
+    }
+
+
+def execute_on_ros() -> dict[str, Any]:
+    """The hand-made plan on the ROS simulator, in a process of its own (a body for ``ros.spawn``)."""
+    return _execute("ros")
+
+
+def interrupted() -> dict[str, Any]:
+    """Ctrl-C (SIGINT) to the process running the executor, once every robot acknowledged step 2."""
+    import os
+    import signal
+    import time
+
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.node import Node
+    from std_msgs.msg import String
+
+    from harness_turtlebot4.ros_sim import SYNC_TOPIC, parse_sync, sync_qos
+
+    child = ros.spawn(execute_on_ros)
+    context = Context()
+    rclpy.init(context=context)
+    node = Node("listener", context=context)
+    heard: set[str] = set()
+    node.create_subscription(String, SYNC_TOPIC, lambda m: heard.add(m.data), sync_qos(5))
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(node)
+    began = time.monotonic()
+    while not {f"robot{r} 2" for r in range(1, 6)} <= heard and time.monotonic() - began < 60:
+        executor.spin_once(timeout_sec=0.05)
+    os.kill(child.process.pid, signal.SIGINT)
+    executor.shutdown()
+    context.try_shutdown()
+    steps = sorted({parsed[1] for text in heard if (parsed := parse_sync(text))})
+    return {"report": child.result(60), "heard_steps": steps}
 
 
 def lab_problem_on_the_cli() -> dict[str, Any]:
@@ -113,17 +155,32 @@ def test_lab_problem_executes_with_robots_times_makespan_messages(loopback: Loop
 
 
 def test_a_fault_ends_with_zero_velocity_received_by_every_live_robot(loopback: Loopback) -> None:
-    runs = loopback.run(faults, timeout=90)
-    for kind, robot in (("silent", 1), ("crash", 2)):
+    runs = loopback.run(faults, timeout=150)
+    for kind, robot, step in (("silent", 1, 1), ("crash", 2, 1), ("drift", 3, 2), ("loss", 0, 2)):
         run = runs[kind]
         assert not run["completed"] and run["status"] == "fault"
-        assert [(f["robot"], f["step"]) for f in run["faults"]] == [(robot, 1)]
+        assert [(f["robot"], f["step"]) for f in run["faults"]] == [(robot, step)]
         assert run["faults"][0]["kind"] in (kind, "silent")  # a crashed node may be seen silent first
         sims = run["simulated_robots"]
-        assert sims[robot]["faults"] == [kind]
-        live = [s for r, s in enumerate(sims) if r != robot]
-        assert len(live) == 4 and all(s["last_command"] == [0.0, 0.0] for s in live)
-        assert run["execution_messages"] < 5  # step 1 never completed
+        assert sims[robot]["faults"] == ([kind] if kind != "loss" else [])  # loss is the host's message
+        heard_nothing_after = {"silent", "crash"}
+        stopped = [s for r, s in enumerate(sims) if not (r == robot and kind in heard_nothing_after)]
+        assert len(stopped) == (4 if kind in heard_nothing_after else 5)
+        assert all(s["last_command"] == [0.0, 0.0] for s in stopped)
+        assert len(run["trace"]) == step  # steps 0 .. step - 1: the faulted step never completed
+        assert 5 * (step - 1) <= run["execution_messages"] <= 5 * step
+
+
+def test_ctrl_c_stops_every_robot_with_a_zero_command(loopback: Loopback) -> None:
+    got = loopback.run(interrupted, timeout=150)
+    run = got["report"]
+    assert 2 in got["heard_steps"]
+    assert not run["completed"] and run["status"] == "fault"
+    [fault] = run["faults"]
+    assert fault["kind"] == "interrupt" and fault["step"] >= 2  # step 2's barrier may not have been heard yet
+    assert len(run["trace"]) - 1 < 6  # stopped before the plan's end
+    assert len(run["simulated_robots"]) == 5
+    assert all(s["last_command"] == [0.0, 0.0] for s in run["simulated_robots"])
 
 
 @pytest.mark.parametrize("missing", ["rclpy", "irobot_create_msgs"])

@@ -11,7 +11,7 @@ import pytest
 
 from harness.errors import HarnessError
 from harness.testing import grid, instance
-from harness_turtlebot4 import TurtleBot4
+from harness_turtlebot4 import LIMITS, TurtleBot4
 from harness_turtlebot4.controller import Gains
 from harness_turtlebot4.kinematic import Fault, KinematicWorld, parse_faults
 from harness_turtlebot4.lockstep import Lockstep, Settings
@@ -56,6 +56,59 @@ def test_errors_small_without_noise_and_grow_with_it() -> None:
     errors = [run(noise=n, slip=s, seed=3).details["position_error_cm"] for n, s in ((0, 0), (0.5, 0.013), (2, 0.04))]
     assert errors == sorted(errors) and errors[2] > 3 * errors[0]
     assert run(seed=5).details == run(seed=5).details  # seeded
+
+
+class Offset:
+    """A kinematic link read through a pose shifted 3 cm to the side and 2 degrees off, at every step's end."""
+
+    def __init__(self, link: Any) -> None:
+        self.link = link
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self.link, name)
+
+    def pose(self) -> Pose:
+        truth = self.link.pose()
+        return Pose(
+            truth.x + 0.03 * math.sin(truth.yaw), truth.y - 0.03 * math.cos(truth.yaw), truth.yaw + math.radians(2)
+        )
+
+
+def test_errors_are_the_mean_stepwise_deviation_from_the_planned_poses() -> None:
+    world = KinematicWorld(5, 0, 0.0, 0.0, [], LIMITS)
+    lockstep = Lockstep([Offset(link) for link in world.links], world, PLAN, Settings())
+    outcome = lockstep.run()
+    assert outcome.completed and len(outcome.step_poses) == MAKESPAN
+    position_cm, heading_deg = lockstep.errors(outcome)
+    assert abs(position_cm - 3.0) < 1.0 and abs(heading_deg - 2.0) < 0.5  # the offset, plus the controller's tolerance
+
+
+def test_the_defaults_on_the_lab_problems_fall_in_the_paper_s_hardware_ranges() -> None:
+    """The calibration of README.md (lab problems planned with pp, seeds 0-4): 10.0-13.7 s per step,
+    2.1-2.6 cm and 2.0-2.5 degrees, as the paper's hardware tables give."""
+    import statistics
+    import time
+
+    from harness import InformationLedger, SolveContext, plugins
+    from harness.selection import Selection, instances
+
+    lab = plugins.DATASETS.get("lab")()
+    selection = Selection(maps=[lab.default_map], agents=[5], scen_type="random", scens=[1, 2, 3, 4, 5], seed=0)
+    per_step, position, heading = [], [], []
+    for inst in instances(lab, selection, lambda line: None):
+        context = SolveContext(
+            ledger=InformationLedger(5), seed=0, deadline=time.monotonic() + 30, stats={}, time_limit=30
+        )
+        plan = plugins.SOLVERS.get("pp")().solve(inst, context).paths
+        for seed in range(5):
+            report = TurtleBot4().execute(inst, plan, TurtleBot4.options({"seed": seed}))
+            assert report.completed
+            per_step.append(report.details["execution_time_s"] / report.steps)
+            position.append(report.details["position_error_cm"])
+            heading.append(report.details["heading_error_deg"])
+    assert 10.0 <= statistics.mean(per_step) <= 13.7
+    assert 2.1 <= statistics.mean(position) <= 2.6
+    assert 2.0 <= statistics.mean(heading) <= 2.5
 
 
 def test_default_step_time_in_the_papers_band() -> None:
