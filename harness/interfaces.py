@@ -297,12 +297,44 @@ class ExecutionReport:
     details: dict[str, Any] = field(default_factory=dict)
 
 
+@dataclass(frozen=True)
+class RobotProgress:
+    """One robot during a lockstep step, as a live view shows it."""
+
+    name: str
+    target: Cell  # the cell this step ends on
+    phase: str  # what it is doing: rotate, settle, drive, done (a wait step is done at once)
+    heard: bool  # its synchronisation message for this step was heard
+    x: float  # world pose (m, m, degrees) from its last odometry
+    y: float
+    yaw_deg: float
+
+
+@dataclass(frozen=True)
+class Progress:
+    """Where a lockstep execution stands: the step, every robot, and whom the barrier still waits for."""
+
+    step: int
+    steps: int
+    elapsed_s: float  # the robots' clock since the first step began
+    robots: tuple[RobotProgress, ...]
+
+    @property
+    def waiting_for(self) -> tuple[str, ...]:
+        return tuple(robot.name for robot in self.robots if not robot.heard)
+
+
 class Executor(Plugin):
     """Carries a validated plan out, step by step, on robots or a simulator.
 
     Its ``parameters`` are the options ``execute`` is given, checked with
-    ``options`` before anything moves.
+    ``options`` before anything moves. ``watch``, when set (``harness
+    execute``'s live view), is called with a ``Progress`` whenever a robot's
+    phase changes or a robot is heard; an executor without robots to watch
+    may ignore it.
     """
+
+    watch: Callable[[Progress], None] | None = None
 
     @classmethod
     def options(cls, given: dict[str, Any]) -> dict[str, Any]:

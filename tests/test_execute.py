@@ -234,8 +234,31 @@ def test_stored_run_without_a_solution(tmp_path: Path) -> None:
 
 
 @pytest.mark.skipif("turtlebot4" not in plugins.EXECUTORS.all(), reason="the turtlebot4 executor is not installed")
+def test_live_view_shows_every_robot_and_whom_the_barrier_waits_for() -> None:
+    from rich.console import Console
+
+    from harness import Progress, RobotProgress
+    from harness.cli.live_view import table
+
+    robots = (
+        RobotProgress("robot1", (1, 2), "done", True, 0.9, -0.45, 0.0),
+        RobotProgress("robot2", (3, 4), "drive", False, 1.5, -1.35, 90.0),
+    )
+    console = Console(record=True, width=120)
+    console.print(table(Progress(2, 6, 21.5, robots)))
+    text = console.export_text()
+    assert "step 2/6 · 21.5 s · waiting for robot2" in text
+    assert all(name in text for name in ("robot1", "robot2", "drive", "3,4", "-1.350", "90.0"))
+    assert Progress(2, 6, 21.5, robots).waiting_for == ("robot2",)
+
+
 def test_turtlebot4_rehearsal_and_fault(stored: Path) -> None:
-    report = _report(harness("execute", str(stored), "--run", "1", "--sim", "kinematic", "--json"))
+    ran = harness("execute", str(stored), "--run", "1", "--sim", "kinematic", "--json")
+    report = _report(ran)
+    steps = [line for line in ran.stderr.splitlines() if line.startswith("step ")]  # not a terminal: a line per step
+    assert [line.split()[1] for line in steps] == [
+        f"{k}/{report['makespan']}" for k in range(1, report["makespan"] + 1)
+    ]
     assert report["status"] == "completed" and report["execution_messages"] == 5 * report["makespan"]
     assert report["execution_time_s"] > 0 and report["position_error_cm"] >= 0
     done = harness("execute", str(stored), "--run", "1", "--sim", "kinematic", "--fault", "silent:1@2", "--json")

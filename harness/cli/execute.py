@@ -48,6 +48,7 @@ from ..runner import limit_threads
 from ..selection import Selection, parse_list
 from ..selection import instances as instances_of
 from ..validate import validate
+from .live_view import LockstepView
 from .output import print_table
 from .run import _params
 
@@ -167,7 +168,10 @@ def command(
     _say(
         f"Executing {plan.instance.provenance.label} on {executor_name} ({_mode(sim, live)}): {len(plan.paths)} robots"
     )
-    report = executor_cls().execute(plan.instance, plan.paths, options)
+    executor = executor_cls()
+    with LockstepView() as view:
+        executor.watch = view
+        report = executor.execute(plan.instance, plan.paths, options)
     summary = _summary(plan, report)
     _say(f"Finished: {summary['status']} after {report.steps} steps")
     if plan.store is not None and plan.run_id is not None:

@@ -86,13 +86,13 @@ class TurtleBot4(Executor):
         if options["sim"] == "live":  # the robots' own namespaces, after a preflight (see live.py)
             from .live import execute_live
 
-            return execute_live(instance, paths, options, settings)
+            return execute_live(instance, paths, options, settings, self.watch)
         if options["sim"] == "ros":
             from .ros_link import execute_on_ros
 
-            return execute_on_ros(paths, options, faults, settings)
+            return execute_on_ros(paths, options, faults, settings, self.watch)
         world = KinematicWorld(len(paths), options["seed"], options["noise"], options["slip"], faults, LIMITS)
-        lockstep = Lockstep(world.links, world, paths, settings)
+        lockstep = Lockstep(world.links, world, paths, settings, self.watch)
         return report(lockstep, lockstep.run(), paths)
 
 

@@ -14,9 +14,10 @@ simulator standing in for the robots).
 from __future__ import annotations
 
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import Any
 
+from harness import Progress
 from harness.errors import HarnessError
 from harness.model import Instance, Path
 from harness.validate import validate
@@ -96,7 +97,13 @@ def open_fleet(robots: int) -> RosFleet:
     return fleet
 
 
-def execute_live(instance: Instance, paths: Sequence[Path], options: dict[str, Any], settings: Settings) -> Any:
+def execute_live(
+    instance: Instance,
+    paths: Sequence[Path],
+    options: dict[str, Any],
+    settings: Settings,
+    watch: Callable[[Progress], None] | None = None,
+) -> Any:
     """Preflight, then the lockstep on the robots; the ExecutionReport (``live`` in its details)."""
     from . import report
 
@@ -104,7 +111,7 @@ def execute_live(instance: Instance, paths: Sequence[Path], options: dict[str, A
     fleet = open_fleet(len(paths))
     try:
         check_odometry(fleet)
-        lockstep = Lockstep(fleet.links, fleet, paths, settings)
+        lockstep = Lockstep(fleet.links, fleet, paths, settings, watch)
         outcome = lockstep.run()
     finally:
         fleet.close()

@@ -19,10 +19,11 @@ step's segment (``drift``), a link that went down (``crash``), and Ctrl-C
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any, Protocol
 
+from harness import Progress, RobotProgress
 from harness.model import Cell, Path, position
 
 from .controller import Gains, LinkDown, RobotLink, StepController
@@ -82,8 +83,17 @@ class _Fault(Exception):
 class Lockstep:
     """Runs ``plan`` on ``links`` (one per path, in order) on ``clock``."""
 
-    def __init__(self, links: Sequence[RobotLink], clock: Clock, plan: Sequence[Path], settings: Settings):
-        self.links, self.clock, self.plan, self.s = list(links), clock, plan, settings
+    def __init__(
+        self,
+        links: Sequence[RobotLink],
+        clock: Clock,
+        plan: Sequence[Path],
+        settings: Settings,
+        watch: Callable[[Progress], None] | None = None,
+    ):
+        self.links, self.clock, self.plan, self.s, self.watch = list(links), clock, plan, settings, watch
+        self.began: float | None = None  # clock time the first step began
+        self.shown: tuple[Any, ...] = ()  # what the watcher was last shown
         yaw = math.radians(settings.initial_heading)
         self.starts = [Pose(*world(position(p, 0), settings.cell_size), yaw) for p in plan]
         self.headings = [yaw] * len(plan)  # world heading each robot should have now
@@ -131,6 +141,7 @@ class Lockstep:
             ctrl.begin(wrap(self.headings[r] - self.starts[r].yaw), self.s.cell_size)
         published = [False] * len(self.links)
         began = self.clock.now()
+        self.began = began if self.began is None else self.began
         while True:
             for r, (link, ctrl) in enumerate(zip(self.links, self.controllers)):
                 self.current = r
@@ -142,13 +153,33 @@ class Lockstep:
                     self.messages += 1
                 self._check(r, step)
             self.current = None
-            if all(link.synced(step) for link in self.links):
+            heard = [link.synced(step) for link in self.links]
+            self._show(step, heard)
+            if all(heard):
                 return
             if self.clock.now() - began > self.s.step_timeout:
                 late = [r for r, link in enumerate(self.links) if not link.synced(step)]
                 kind = "loss" if published[late[0]] else "timeout"
                 raise _Fault(kind, late[0], f"not heard within {self.s.step_timeout:g} s")
             self.clock.wait(self.s.tick)
+
+    def _show(self, step: int, heard: list[bool]) -> None:
+        """Tell the watcher, when there is one and a robot's phase or barrier state changed."""
+        if self.watch is None:
+            return
+        state = (step, tuple(c.phase for c in self.controllers), tuple(heard))
+        if state == self.shown:
+            return
+        self.shown = state
+        robots = []
+        for r, (link, ctrl) in enumerate(zip(self.links, self.controllers)):
+            pose = self.starts[r].compose(link.odometry())
+            target = position(self.plan[r], step)
+            robots.append(
+                RobotProgress(link.name, target, ctrl.phase, heard[r], pose.x, pose.y, math.degrees(pose.yaw))
+            )
+        steps = max(len(p) for p in self.plan) - 1
+        self.watch(Progress(step, steps, self.clock.now() - (self.began or 0.0), tuple(robots)))
 
     def _check(self, r: int, step: int) -> None:
         """Raise a fault if robot ``r``'s odometry is stale or off the step's segment."""

@@ -21,9 +21,10 @@ import subprocess
 import sys
 import tempfile
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import Any
 
+from harness import Progress
 from harness.errors import HarnessError
 from harness.model import Path
 
@@ -191,7 +192,13 @@ class RosLink:
         return self.sample
 
 
-def execute_on_ros(paths: Sequence[Path], options: dict[str, Any], faults: Sequence[Fault], settings: Settings) -> Any:
+def execute_on_ros(
+    paths: Sequence[Path],
+    options: dict[str, Any],
+    faults: Sequence[Fault],
+    settings: Settings,
+    watch: Callable[[Progress], None] | None = None,
+) -> Any:
     """The lockstep over ROS 2 against ``ros_sim`` started in its own process; its robots' summary goes in
     the report's details as ``simulated_robots`` (what each robot received last, its true pose)."""
     from . import report
@@ -203,7 +210,7 @@ def execute_on_ros(paths: Sequence[Path], options: dict[str, Any], faults: Seque
         fleet = RosFleet([f"robot{r + 1}" for r in range(robots)], lost=lost)
         try:
             fleet.connect()
-            lockstep = Lockstep(fleet.links, fleet, paths, settings)
+            lockstep = Lockstep(fleet.links, fleet, paths, settings, watch)
             outcome = lockstep.run()
         finally:
             fleet.close()

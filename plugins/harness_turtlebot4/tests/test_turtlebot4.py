@@ -58,6 +58,26 @@ def test_errors_small_without_noise_and_grow_with_it() -> None:
     assert run(seed=5).details == run(seed=5).details  # seeded
 
 
+def test_the_watcher_sees_every_step_every_robot_and_the_barrier_filling() -> None:
+    seen: list[Any] = []
+    executor = TurtleBot4()
+    executor.watch = seen.append
+    assert executor.execute(INST, PLAN, TurtleBot4.options({})).completed
+    assert sorted({p.step for p in seen}) == list(range(1, MAKESPAN + 1))
+    for step in range(1, MAKESPAN + 1):
+        moments = [p for p in seen if p.step == step]
+        assert moments[0].steps == MAKESPAN and [r.name for r in moments[0].robots] == [
+            f"robot{r}" for r in range(1, 6)
+        ]
+        assert [r.target for r in moments[0].robots] == [p[min(step, len(p) - 1)] for p in PLAN]
+        assert moments[-1].waiting_for == () and all(r.phase == "done" for r in moments[-1].robots)
+        waiting = [len(p.waiting_for) for p in moments]
+        assert waiting == sorted(waiting, reverse=True)  # the barrier only fills
+    moving = [p for p in seen if p.step == 1 and any(r.phase == "drive" for r in p.robots)]
+    assert moving and all(p.waiting_for for p in moving)
+    assert [p.elapsed_s for p in seen] == sorted(p.elapsed_s for p in seen)
+
+
 class Offset:
     """A kinematic link read through a pose shifted 3 cm to the side and 2 degrees off, at every step's end."""
 
