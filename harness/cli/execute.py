@@ -230,11 +230,15 @@ def _confirmed(robots: int, confirm: str | None) -> None:
 
     names = " ".join(robot_names(robots))
     if confirm is None:
-        if not sys.stdin.isatty():
+        if not _interactive():
             raise HarnessError(f'--live: stdin is not a terminal; give --confirm "{names}" to move the robots')
         confirm = click.prompt(f"Type the robots' names to move them ({names})", default="", show_default=False)
     if " ".join(confirm.split()) != names:
         raise HarnessError(f"--live: confirmation {confirm!r} does not name the robots {names!r}; nothing moved")
+
+
+def _interactive() -> bool:
+    return sys.stdin.isatty()
 
 
 def discovery_config(robots: int | None, server_ips: tuple[str, ...]) -> str:

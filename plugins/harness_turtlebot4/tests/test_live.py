@@ -149,3 +149,80 @@ def test_discovery_config_needs_one_server_or_one_per_robot() -> None:
         "--server-ip given 2 times: give one (a shared server) or one per robot (5)",
     )
     user_error(harness("execute", "--print-discovery-config"), "--print-discovery-config needs --robots N (1 or more)")
+
+
+# --- the preflight checks, one by one (no robot needed) ----------------------------------------
+
+
+def _lab_plan() -> tuple[Any, list[list[tuple[int, int]]]]:
+    from harness.testing import grid, instance
+
+    lab = grid(*["......"] * 6, name="lab-6x6")
+    paths = [[(r, 0), (r, 1), (r, 2)] for r in range(5)]
+    return instance(lab, [p[0] for p in paths], [p[-1] for p in paths]), paths
+
+
+def test_preflight_refuses_an_invalid_plan_a_map_larger_than_the_arena_and_speeds_over_the_limits() -> None:
+    from harness.errors import HarnessError
+    from harness.testing import grid, instance
+    from harness_turtlebot4 import TurtleBot4
+    from harness_turtlebot4.live import check_plan
+
+    inst, paths = _lab_plan()
+    options = TurtleBot4.options({})
+    check_plan(inst, paths, options)  # the lab plan passes
+    clash = [list(paths[0]), list(paths[0])]
+    with pytest.raises(HarnessError, match=r"^--live preflight: not a valid plan \(.*\); nothing was sent$"):
+        check_plan(instance(inst.grid, [(0, 0), (1, 0)], [(0, 2), (1, 2)]), clash, options)
+    wide = grid(*["......."] * 6, name="wide")
+    with pytest.raises(HarnessError, match="map wide is 3.15 x 2.70 m at 0.45 m cells, larger than the 2.70 x 2.70 m"):
+        check_plan(instance(wide, [p[0] for p in paths], [p[-1] for p in paths]), paths, options)
+    with pytest.raises(HarnessError, match="map lab-6x6 is 3.00 x 3.00 m at 0.5 m cells, larger than the 2.70"):
+        check_plan(inst, paths, {**options, "cell_size": 0.5})
+    with pytest.raises(HarnessError, match="^--live preflight: linear_speed 0.4 exceeds the Create 3's 0.306$"):
+        check_plan(inst, paths, {**options, "linear_speed": 0.4})
+
+
+class _Link:
+    def __init__(self, name: str, stamp: float) -> None:
+        self.name, self.stamp = name, stamp
+
+
+class _Fleet:
+    """What check_odometry reads: each link's last odometry stamp and the host's clock."""
+
+    def __init__(self, stamps: list[float], now: float) -> None:
+        self.links = [_Link(f"robot{r + 1}", s) for r, s in enumerate(stamps)]
+        self.clock = now
+
+    def now(self) -> float:
+        return self.clock
+
+    def spin(self, wall: float) -> None:
+        pass
+
+
+def test_preflight_refuses_stale_or_missing_odometry(monkeypatch: pytest.MonkeyPatch) -> None:
+    from harness.errors import HarnessError
+    from harness_turtlebot4 import live
+
+    monkeypatch.setattr(live, "ANSWER_S", 0.05)
+    live.check_odometry(_Fleet([9.5, 9.9, 10.0], now=10.0))  # every sample at most 1 s old
+    with pytest.raises(HarnessError, match=r"^--live preflight: no odometry within 1 s from robot2, robot3; nothing"):
+        live.check_odometry(_Fleet([9.5, 8.0, 0.0], now=10.0))
+
+
+def test_the_prompt_must_name_the_robots(data_dir: Any, tmp_path: Any, monkeypatch: pytest.MonkeyPatch) -> None:
+    """At a terminal, without --confirm, the names are asked for; a wrong answer moves nothing."""
+    ros.require_ros("irobot_create_msgs")
+    from click.testing import CliRunner
+
+    from harness.cli import build, execute
+
+    monkeypatch.setattr(execute, "_interactive", lambda: True)
+    args = [*PLAN, "--out", str(tmp_path / "runs.db"), *LIVE]
+    done = CliRunner().invoke(build(), ["execute", *args], input="robot1 robot2\n", catch_exceptions=False)
+    assert "Type the robots' names to move them (robot1 robot2 robot3 robot4 robot5)" in done.output
+    assert done.exit_code == 2 and "Traceback" not in done.output
+    wrong = f"Error: --live: confirmation 'robot1 robot2' does not name the robots '{NAMES}'; nothing moved"
+    assert done.stderr.splitlines()[-1] == wrong
