@@ -370,13 +370,37 @@ class PlanRequest:
 
 class Planner(Plugin):
     """A single-agent planner: what an agent uses to plan alone and to replan
-    under the constraints it is sent (the IC-MAPF agent side)."""
+    under the constraints it is sent (the IC-MAPF agent side).
+
+    Its ``parameters`` are checked when it is built; ``statistics`` declares
+    the counts ``counts`` reports, which the solver using it stores with the
+    run (IC-MAPF: its ``planner`` statistic, one key per count).
+    """
+
+    #: The counts ``counts`` returns, each a plain number.
+    statistics: ClassVar[tuple[Statistic, ...]] = ()
+
+    def __init__(self, **params: Any) -> None:
+        self.params = resolve(f"planner {getattr(self, 'name', type(self).__name__)}", self.parameters, params)
 
     @abstractmethod
     def plan(self, grid: GridMap, request: PlanRequest, deadline: float | None) -> list[Cell] | None:
         """A path from ``request.start`` at ``request.start_time`` to ``request.target``
         (``path[k]`` at time ``start_time + k``) obeying every constraint, or
         ``None``. Raise ``harness.search.DeadlineExceeded`` past ``deadline``."""
+
+    def plan_batch(
+        self, grid: GridMap, requests: Sequence[PlanRequest], deadline: float | None
+    ) -> list[list[Cell] | None]:
+        """What ``plan`` gives for each request, in order. Each request is
+        planned from what it holds alone; a planner overrides this only to
+        share work between them (one network forward pass for every agent's
+        step), never information."""
+        return [self.plan(grid, request, deadline) for request in requests]
+
+    def counts(self) -> dict[str, int]:
+        """What this planner counted since it was built, keyed by its ``statistics`` names."""
+        return {}
 
 
 @dataclass(frozen=True)

@@ -127,7 +127,7 @@ def test_register_planners(registered) -> None:  # type: ignore[no-untyped-def]
             return plugins.PLANNERS.get("st-astar")().plan(grid, request, deadline)
 
     registered(SimpleNamespace(register_planners=hookimpl(lambda register: register(Recording))), "recording")
-    assert set(plugins.PLANNERS.all()) == {"st-astar", "recording"}
+    assert set(plugins.PLANNERS.all()) == {"st-astar", "rl", "recording"}
     from harness import InformationLedger, SolveContext
     from harness.testing import grid, instance
 
@@ -252,7 +252,7 @@ def test_external_plugins_load_by_entry_point_and_the_variable_selects(tmp_path:
     assert everything["fake"]["provides"] == ["solver fake"] and everything["fake"]["hooks"] == ["register_solvers"]
     assert everything["broken"]["status"] == "unavailable: No module named 'surely_not_installed_torch'"
     assert everything["pp"]["builtin"] is True and everything["pp"]["provides"] == ["solver pp"]
-    builtin = {"pp", "icmapf", "cbs", "movingai", "ledger", "dry-run", "learned", "sensing", "decentral", "turtlebot4"}
+    builtin = {"pp", "icmapf", "cbs", "movingai", "ledger", "dry-run", "learned", "sensing", "decentral", "turtlebot4", "rl"}
     assert set(_plugins_json(tmp_path, "")) == builtin
     assert set(_plugins_json(tmp_path, "fake")) == builtin | {"fake"}
 

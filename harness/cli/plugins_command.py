@@ -13,7 +13,7 @@ from rich.console import Console
 from rich.table import Table
 
 from .. import plugins
-from ..interfaces import Meter, Plugin, Solver, Statistic
+from ..interfaces import Meter, Planner, Plugin, Solver, Statistic
 
 
 @click.command("plugins")
@@ -52,6 +52,8 @@ def description(cls: type[Plugin], kind: str) -> dict[str, Any]:
     }
     if issubclass(cls, Solver):
         entry["version"] = cls.version
+        entry["statistics"] = [_declared(s) for s in cls.statistics]
+    if issubclass(cls, Planner):
         entry["statistics"] = [_declared(s) for s in cls.statistics]
     if issubclass(cls, Meter):
         entry["figures"] = [_declared(s) for s in cls.figures]

@@ -11,11 +11,14 @@ parameters and where the defaults come from.
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
+from functools import partial
 from typing import Any
 
 from harness import Instance, Parameter, Planner, SolveContext, Solver, SolverOutput, Statistic, hookimpl, plugins
-from harness.errors import HarnessError
+from harness.errors import HarnessError, ParameterError
 from harness.instances import obvious_infeasibility
+from harness.interfaces import parse_texts
+from harness.metering import split_meter
 from harness.model import Cell
 from harness.search import DeadlineExceeded
 
@@ -67,7 +70,11 @@ class ICMAPF(Solver):
             "deferred agents re-enter at time 0 ('start') or once the others are done ('after')",
             choices=tuple(r.value for r in Reentry),
         ),
-        "planner": Parameter("st-astar", "single-agent planner used by S1 and S4 (see `harness plugins`)"),
+        "planner": Parameter(
+            "st-astar",
+            "single-agent planner used by S1 and S4: NAME or NAME:KEY=VALUE,KEY=VALUE with its parameters"
+            " (see `harness plugins NAME`)",
+        ),
         "transport": Parameter(
             "in-process",
             "where agents plan: in this process, or each as its own ROS 2 node reached over topics (ros extra)",
@@ -105,6 +112,12 @@ class ICMAPF(Solver):
         Statistic("repairs", "repairs committed"),
         Statistic("iterations", "conflicts taken up (one repair or one deferral each)"),
         Statistic("initial_conflicts", "conflicts among the plans the agents made alone (S1)"),
+        Statistic(
+            "planner",
+            "transport=in-process: the single-agent planner's own counts, one key per statistic it declares"
+            " (harness plugins PLANNER)",
+            breakdown=True,
+        ),
         Statistic("alerts_heard", "transport=ros: alert messages the agent nodes received (the ledger's disclosures)"),
         Statistic("iu_heard", "transport=ros: IU in the alert messages the agent nodes received"),
     )
@@ -112,7 +125,9 @@ class ICMAPF(Solver):
     def __init__(self, **params: Any) -> None:
         super().__init__(**params)
         self.settings = Settings.from_params(self.params)
-        self.planner = _planner_class(self.params["planner"])
+        self.planner = planner_factory(self.params["planner"])
+        if self.params["transport"] == "ros":
+            _check_rclpy()
 
     def solve(self, instance: Instance, context: SolveContext) -> SolverOutput:
         proof = obvious_infeasibility(instance)
@@ -134,9 +149,10 @@ class ICMAPF(Solver):
         self, instance: Instance, context: SolveContext, agents: Sequence[Planning] | None = None
     ) -> tuple[list[list[Cell]] | None, int]:
         """The coordinator's run: the plans (None: unsolved) and how many agents stayed deferred."""
+        planner = self.planner()
         coordinator = Coordinator(
             instance,
-            self.planner(),
+            planner,
             context.ledger,
             self.settings,
             context.seed,
@@ -144,7 +160,11 @@ class ICMAPF(Solver):
             context.stats,
             agents,
         )
-        return coordinator.solve(), len(coordinator.deferred)
+        try:
+            return coordinator.solve(), len(coordinator.deferred)
+        finally:
+            if agents is None:  # over ROS each agent node plans with a planner of its own
+                context.stats["planner"] = planner.counts()
 
     def _over_ros(self, instance: Instance, context: SolveContext) -> tuple[list[list[Cell]] | None, int]:
         """The same run with each agent its own ROS 2 node (``ros_agents``); what the nodes heard becomes stats."""
@@ -161,11 +181,32 @@ class ICMAPF(Solver):
         return outcome
 
 
-def _planner_class(name: str) -> type[Planner]:
+def _check_rclpy() -> None:
+    """``transport=ros`` is refused before any run where rclpy is missing (not stored as the solver's error)."""
+    import importlib.util
+
+    if importlib.util.find_spec("rclpy") is None:
+        raise HarnessError("--param transport=ros needs rclpy, which is not installed: pip install 'mapf-harness[ros]'")
+
+
+def planner_factory(text: str) -> Callable[[], Planner]:
+    """The planner the ``planner`` parameter names, ``NAME`` or
+    ``NAME:KEY=VALUE,KEY=VALUE`` with the planner's parameters (read as their
+    types, like ``--meter``'s); one is built here so that a bad name or value
+    is refused before any run, and each run builds its own."""
     try:
-        return plugins.PLANNERS.get(name)
+        name, texts = split_meter(text)
+    except ValueError as error:
+        raise HarnessError(f"--param planner={text}: {error}") from None
+    try:
+        planner_class = plugins.PLANNERS.get(name)
+        factory = partial(planner_class, **parse_texts(planner_class.parameters, texts))
+        factory()
+    except ParameterError as error:
+        raise HarnessError(f"--param planner={name}:{error.name}={error.value}: expected {error.expected}") from None
     except HarnessError as error:
-        raise HarnessError(f"--param planner={name}: {error}") from None
+        raise HarnessError(f"--param planner={text}: {error}") from None
+    return factory
 
 
 @hookimpl

@@ -9,6 +9,7 @@ it learns about others it learns from a disclosure, which the ledger counts.
 from __future__ import annotations
 
 from collections import deque
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Protocol
 
@@ -82,14 +83,18 @@ class Agent:
     def adopt(self, plan: list[Cell]) -> None:
         self.view.plan = list(plan)
 
+    def alone_request(self, start_time: int = 0) -> PlanRequest:
+        """S1's request: the static map and the agent's own start and goal only."""
+        return PlanRequest(self.view.start, start_time, self.view.goal, park=True)
+
+    def from_start(self, segment: list[Cell] | None, start_time: int) -> list[Cell] | None:
+        """S1's plan: waiting at the start until ``start_time``, then ``segment``."""
+        return None if segment is None else [self.view.start] * start_time + segment
+
     def plan_alone(self, start_time: int = 0, deadline: float | None = None) -> list[Cell] | None:
         """S1: a plan from the static map and the agent's own start and goal only."""
-        v = self.view
-        request = PlanRequest(v.start, start_time, v.goal, park=True)
-        segment = self.planner.plan(v.grid, request, deadline)
-        if segment is None:
-            return None
-        return [v.start] * start_time + segment
+        segment = self.planner.plan(self.view.grid, self.alone_request(start_time), deadline)
+        return self.from_start(segment, start_time)
 
     def replan(self, alert: Alert, deadline: float | None = None) -> list[Cell] | None:
         """S4.1/S4.2: replace the window of the own plan, obeying the alert."""
@@ -147,3 +152,24 @@ class Agent:
         prefix = [at(v.plan, t) for t in range(t0)]
         detour = route + [route[-1]] * wait + route[-2::-1]
         return prefix + detour + v.plan[t0 + 1 :]
+
+
+def plan_all_alone(agents: Sequence[Planning], start_time: int, deadline: float | None) -> list[list[Cell] | None]:
+    """S1 for every agent: the agents in this process that share one planner
+    hand it their own requests as one batch (``Planner.plan_batch``: one
+    network forward pass per step for a learned planner); the others plan one
+    by one. Each request holds only its agent's view, as with ``plan_alone``."""
+    plans: list[list[Cell] | None] = [None] * len(agents)
+    batches: dict[tuple[int, int], list[tuple[int, Agent]]] = {}
+    for index, agent in enumerate(agents):
+        if isinstance(agent, Agent):
+            batches.setdefault((id(agent.planner), id(agent.view.grid)), []).append((index, agent))
+        else:
+            plans[index] = agent.plan_alone(start_time, deadline)
+    for batch in batches.values():
+        first = batch[0][1]
+        requests = [agent.alone_request(start_time) for _, agent in batch]
+        segments = first.planner.plan_batch(first.view.grid, requests, deadline)
+        for (index, agent), segment in zip(batch, segments, strict=True):
+            plans[index] = agent.from_start(segment, start_time)
+    return plans

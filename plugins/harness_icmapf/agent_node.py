@@ -19,9 +19,9 @@ from collections import Counter
 from collections.abc import Callable, Sequence
 from typing import Any
 
-from harness import plugins
 from harness.search import DeadlineExceeded
 
+from . import planner_factory
 from .agent import Agent, AgentView, Alert
 from .wire import (
     DEADLINE,
@@ -43,7 +43,7 @@ Handler = Callable[[dict[str, Any]], dict[str, Any] | None]
 class AgentNode:
     """The node: its two topics and the agent behind them."""
 
-    def __init__(self, context: Any, namespace: str) -> None:
+    def __init__(self, context: Any, namespace: str, once: bool = False) -> None:
         from rclpy.node import Node
         from std_msgs.msg import String
 
@@ -53,9 +53,11 @@ class AgentNode:
         self.out = self.node.create_publisher(String, TO_COORDINATOR, qos())
         self.node.create_subscription(String, TO_AGENT, self._heard, qos())
         self.agent: Agent | None = None
+        self.run: str | None = None  # the planning run the agent belongs to (a fresh setup starts another)
         self.alerts: dict[int, Any] = {}
         self.by_kind: Counter[str] = Counter()
         self.messages = 0
+        self.once = once  # stop after the first run (a node a rehearsal started), else serve run after run
         self.running = True
         self.handlers: dict[str, Handler] = {
             Op.SETUP.value: self._setup,
@@ -72,24 +74,27 @@ class AgentNode:
         from std_msgs.msg import String
 
         message = decode(msg.data)
-        self.messages += 1
         try:
             answer = self.handlers[message["op"]](message)
         except DeadlineExceeded:
             answer = {"error": DEADLINE}
         except Exception as error:  # the coordinator reports it; the node stays up for the next request
             answer = {"error": f"{type(error).__name__}: {error}"}
+        self.messages += 1
         if answer is not None and "request" in message:
-            self.out.publish(String(data=_json({"reply": message["request"], **answer})))
+            reply = {"reply": message["request"], "run": self.run, **answer}
+            self.out.publish(String(data=_json(reply)))
 
     # --- what the coordinator sends ----------------------------------------------------
 
     def _setup(self, message: dict[str, Any]) -> dict[str, Any]:
-        if self.agent is None or self.agent.view.agent != message["agent"]:  # a repeated setup changes nothing
+        """A new run's agent, from nothing but this message; a repeated setup of the same run changes nothing."""
+        if message["run"] != self.run:
             grid = grid_of(message["map_name"], message["map"])
             (start,), (goal,) = cells([message["start"]]), cells([message["goal"]])
             view = AgentView(grid, int(message["agent"]), start, goal)
-            self.agent = Agent(view, plugins.PLANNERS.get(message["planner"])())
+            self.agent = Agent(view, planner_factory(message["planner"])())
+            self.run, self.alerts, self.by_kind, self.messages = message["run"], {}, Counter(), 0
         return {"ready": True}
 
     def _alert(self, message: dict[str, Any]) -> None:
@@ -125,7 +130,7 @@ class AgentNode:
         return {"plan": plan}
 
     def _stop(self, message: dict[str, Any]) -> dict[str, Any]:
-        self.running = False
+        self.running = not self.once
         return {"summary": self.heard().to_json()}
 
     def heard(self) -> Heard:
@@ -157,10 +162,11 @@ def main(argv: Sequence[str] | None = None) -> None:
     parser = argparse.ArgumentParser(prog="python -m harness_icmapf.agent_node", description=__doc__.split("\n")[0])
     parser.add_argument("--namespace", required=True, help="the robot's namespace, e.g. robot1")
     parser.add_argument("--parent", type=int, help="exit when this process is gone (a rehearsal's host)")
+    parser.add_argument("--once", action="store_true", help="exit after one planning run (default: serve runs)")
     args = parser.parse_args(argv)
     context = Context()
     rclpy.init(context=context)
-    node = AgentNode(context, args.namespace)
+    node = AgentNode(context, args.namespace, args.once)
     executor = SingleThreadedExecutor(context=context)
     executor.add_node(node.node)
 

@@ -20,7 +20,7 @@ from harness import Disclosure, InformationLedger, Instance, Planner
 from harness.model import Cell
 from harness.search import DeadlineExceeded
 
-from .agent import Agent, AgentView, Planning
+from .agent import Agent, AgentView, Planning, plan_all_alone
 from .detect import Conflict, Occupancy, at, detect, rest_time
 from .settings import Policy, Reentry, Settings
 from .tiers import Item, Repair, Told, manhattan
@@ -69,8 +69,7 @@ class Coordinator:
 
     def solve(self) -> list[list[Cell]] | None:
         paths = []
-        for agent in self.agents:  # S1: every agent alone
-            path = agent.plan_alone(0, self.deadline)
+        for agent, path in zip(self.agents, plan_all_alone(self.agents, 0, self.deadline)):  # S1: every agent alone
             if path is None:
                 return None
             agent.adopt(path)
@@ -111,8 +110,8 @@ class Coordinator:
         others = [p for a, p in enumerate(self.occupancy.paths) if a not in self.deferred]
         after = self.settings.reenter is Reentry.AFTER_OTHERS
         begin = max((rest_time(p) for p in others), default=0) if after else 0
-        for agent in sorted(self.deferred):
-            path = self.agents[agent].plan_alone(begin, self.deadline)
+        deferred = sorted(self.deferred)
+        for agent, path in zip(deferred, plan_all_alone([self.agents[a] for a in deferred], begin, self.deadline)):
             if path is not None:
                 self._commit(agent, path, count=False)
         self.deferred.clear()

@@ -23,7 +23,8 @@ import subprocess
 import sys
 import tempfile
 import time
-from typing import Any
+import uuid
+from typing import IO, Any
 
 from harness import Disclosure, Instance
 from harness.errors import HarnessError
@@ -48,6 +49,7 @@ class AgentNodes:
         from rclpy.node import Node
 
         self.deadline = deadline
+        self.run = uuid.uuid4().hex  # nodes that serve run after run start afresh; answers to other runs are ignored
         self.context = Context()
         rclpy.init(context=self.context)
         self.node: Any = Node(
@@ -57,7 +59,8 @@ class AgentNodes:
         self.executor.add_node(self.node)
         self.numbers = itertools.count(1)
         names = [f"{prefix}{a + 1}" for a in range(len(instance.starts))]
-        self.processes = [_spawn(name) for name in names] if spawn else []
+        self.logs = [tempfile.TemporaryFile() for _ in names] if spawn else []
+        self.processes = [_spawn(name, log) for name, log in zip(names, self.logs)]
         self.agents = [RemoteAgent(self, a, name) for a, name in enumerate(names)]
         try:
             self._setup(instance, planner)
@@ -66,10 +69,10 @@ class AgentNodes:
             raise
 
     def _setup(self, instance: Instance, planner: str) -> None:
-        rows = grid_rows(instance.grid)
+        rows, run = grid_rows(instance.grid), self.run
         began = time.monotonic()
         for agent, start, goal in zip(self.agents, instance.starts, instance.goals):
-            fields = {"agent": agent.index, "map_name": instance.grid.name, "map": rows, "planner": planner}
+            fields = {"agent": agent.index, "map_name": instance.grid.name, "map": rows, "planner": planner, "run": run}
             number = next(self.numbers)
             while number not in agent.replies:
                 agent.send(Op.SETUP, request=number, start=start, goal=goal, **fields)
@@ -95,7 +98,11 @@ class AgentNodes:
         while number not in agent.replies and time.monotonic() < until:
             self.executor.spin_once(timeout_sec=0.01)
             if process is not None and process.poll() is not None:
-                raise HarnessError(f"transport=ros: the agent node of {agent.name} exited ({process.returncode})")
+                said = _last_line(self.logs[agent.index])
+                raise HarnessError(
+                    f"transport=ros: the agent node of {agent.name} exited ({process.returncode})"
+                    + (f": {said}" if said else "")
+                )
 
     @staticmethod
     def _answer(agent: RemoteAgent, reply: dict[str, Any]) -> dict[str, Any]:
@@ -121,6 +128,8 @@ class AgentNodes:
             except subprocess.TimeoutExpired:
                 process.kill()
                 process.wait()
+        for log in self.logs:
+            log.close()
         self.executor.shutdown()
         self.node.destroy_node()
         self.context.try_shutdown()
@@ -146,7 +155,8 @@ class RemoteAgent:
 
     def _heard(self, msg: Any) -> None:
         reply = decode(msg.data)
-        self.replies[int(reply["reply"])] = reply
+        if reply.get("run") == self.nodes.run:  # a node's earlier runs stay on its (transient-local) topic
+            self.replies[int(reply["reply"])] = reply
 
     def tell(self, disclosure: Disclosure) -> None:
         number = len(self.told)
@@ -195,8 +205,14 @@ def _plan(reply: dict[str, Any]) -> list[Cell] | None:
     return None if plan is None else cells(plan)
 
 
-def _spawn(name: str) -> subprocess.Popen[bytes]:
-    """An agent node as its own process, which ends when this one does."""
-    command = [sys.executable, "-m", "harness_icmapf.agent_node", "--namespace", name, "--parent", str(os.getpid())]
-    log = tempfile.TemporaryFile()
+def _spawn(name: str, log: IO[bytes]) -> subprocess.Popen[bytes]:
+    """An agent node as its own process, which ends when this one does; its stderr goes to ``log``."""
+    command = [sys.executable, "-m", "harness_icmapf.agent_node", "--namespace", name, "--once"]
+    command += ["--parent", str(os.getpid())]
     return subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=log)
+
+
+def _last_line(log: IO[bytes]) -> str:
+    log.seek(0)
+    lines = [line.strip() for line in log.read().decode(errors="replace").splitlines() if line.strip()]
+    return lines[-1] if lines else ""

@@ -6,7 +6,8 @@ two topics of its own, ``/robotN/icmapf/to_agent`` and
 ``/robotN/icmapf/to_coordinator``; no agent subscribes to another's. What the
 coordinator sends an agent:
 
-- ``setup``: the static map, the agent's own start and goal, its planner (no IU);
+- ``setup``: the static map, the agent's own start and goal, its planner and
+  the run it belongs to (no IU; a node serving run after run starts afresh);
 - ``alert``: one ledger disclosure, numbered, with its items ``(about, row,
   col, timestep)``: the only other-agent information on the wire, one planning
   message each, its items the IU;
@@ -14,10 +15,11 @@ coordinator sends an agent:
 - ``plan_alone``, ``replan``, ``parking_routes``, ``yield_plan``: a request
   (numbered) that the agent answers on its own topic; a replan names the alerts
   it obeys by number, so nothing is sent twice;
-- ``stop``: answered with what the node heard (``Heard``).
+- ``stop``: answered with what the node heard in this run (``Heard``).
 
-What an agent sends back: ``{"reply": REQUEST, ...}`` with ``plan``,
-``routes``, ``summary`` or ``error``.
+What an agent sends back: ``{"reply": REQUEST, "run": RUN, ...}`` with
+``plan``, ``routes``, ``summary`` or ``error``; answers of another run are
+ignored (a node serving run after run keeps its earlier answers on its topic).
 """
 
 from __future__ import annotations

@@ -35,6 +35,7 @@ from .model import Pose
 from .ros_sim import ACK_TOPIC, NODE_OPTIONS, SUMMARY_PREFIX, SYNC_TOPIC, odometry_qos, parse_sync, sync_qos
 
 ANSWER_S = 10.0  # wall seconds for a service, discovery or the clock to answer
+CATCH_UP_S = 0.25  # wall seconds a simulated period waits for odometry that has not arrived yet
 STALE_S = 0.5  # odometry this old (node clock): check whether the robot's node is still there
 
 
@@ -93,6 +94,22 @@ class RosFleet:
             elif time.monotonic() - since > ANSWER_S:
                 self.stopped = last
                 raise LinkDown(f"the clock stopped at {last:.2f} s")
+        self._catch_up()
+
+    def _catch_up(self) -> None:
+        """On a simulated clock, wait (at most ``CATCH_UP_S`` of wall time) for this period's odometry from
+        every robot that has kept up so far: on a loaded host ``/clock`` can overtake odometry, and acting
+        on a sample a period old makes a step slower than on the robot model. A robot that misses the
+        bound is not waited for again until it catches up (a silent one)."""
+        if self.ack is None:
+            return
+        now, began = self.now(), time.monotonic()
+        behind = [link for link in self.links if link.keeping_up and link.stamp < now - 1e-6]
+        while behind and time.monotonic() - began < CATCH_UP_S:
+            self.spin(0.001)
+            behind = [link for link in behind if link.stamp < now - 1e-6]
+        for link in behind:
+            link.keeping_up = False
 
     def _acknowledge(self) -> None:
         """Tell a simulator this period is acted on (commands sent), so it may start the next."""
@@ -137,6 +154,7 @@ class RosLink:
         node.create_subscription(Odometry, self.odom_topic, self._odom, odometry_qos())
         self.reset = node.create_client(ResetPose, f"/{name}/reset_pose")
         self.sample, self.stamp = Pose(0.0, 0.0, 0.0), 0.0
+        self.keeping_up = True  # its odometry arrives with the clock (see RosFleet._catch_up)
         self.sent: list[tuple[float, float]] = []
 
     def _odom(self, msg: Any) -> None:
@@ -146,6 +164,7 @@ class RosLink:
         p, q = msg.pose.pose.position, msg.pose.pose.orientation
         yaw = math.atan2(2 * (q.w * q.z + q.x * q.y), 1 - 2 * (q.y * q.y + q.z * q.z))
         self.sample, self.stamp = Pose(float(p.x), float(p.y), yaw), taken
+        self.keeping_up = self.keeping_up or taken >= self.fleet.now() - 1e-6
 
     def send(self, linear: float, angular: float) -> None:
         from geometry_msgs.msg import Twist

@@ -19,6 +19,7 @@ from collections import Counter
 from typing import Any
 
 import numpy as np
+import pytest
 
 from harness import Disclosure, InformationLedger, Instance, SolveContext, plugins
 from harness.testing import ros
@@ -72,16 +73,52 @@ def every_tier_over_ros() -> dict[str, Any]:
 
 
 def nodes_already_running() -> dict[str, Any]:
-    """Agent nodes started by hand, as on the robots, then lab problem 1 planned with ``agent_nodes=running``."""
+    """Agent nodes started by hand, as on the robots, serving two planning runs (lab problems 1 and 3)
+    with ``agent_nodes=running``, then stopped with SIGTERM."""
+    import signal
+
     command = [sys.executable, "-m", "harness_icmapf.agent_node", "--namespace"]
     started = [subprocess.Popen([*command, f"robot{r + 1}"], stdout=subprocess.PIPE, text=True) for r in range(5)]
     for process in started:
         assert process.stdout is not None and process.stdout.readline().strip() == "ready"
-    output, ledger, stats = _solve(_lab(1), transport="ros", agent_nodes="running")
-    codes = []
-    for process in started:  # the stop message ends each node
-        codes.append(process.wait(timeout=20))
-    return {"status": output.status, "ledger": _record(ledger), "stats": stats, "codes": codes}
+    runs = {}
+    for scen in (1, 3):
+        output, ledger, stats = _solve(_lab(scen), transport="ros", agent_nodes="running")
+        runs[scen] = {"status": output.status, "paths": output.paths, "ledger": _record(ledger), "stats": stats}
+    alive = [process.poll() is None for process in started]
+    for process in started:
+        process.send_signal(signal.SIGTERM)
+    return {"runs": runs, "alive": alive, "codes": [process.wait(timeout=20) for process in started]}
+
+
+def missing_and_dead_nodes() -> dict[str, Any]:
+    """Four of five agent nodes running; then five spawned, one killed before it is asked to plan."""
+    from harness.errors import HarnessError
+    from harness_icmapf import ros_agents
+
+    ros_agents.ANSWER_S = 3.0
+    command = [sys.executable, "-m", "harness_icmapf.agent_node", "--namespace"]
+    four = [subprocess.Popen([*command, f"robot{r + 1}"], stdout=subprocess.DEVNULL) for r in range(4)]
+    said = {}
+    try:
+        _solve(_lab(1), transport="ros", agent_nodes="running")
+    except HarnessError as error:
+        said["missing"] = str(error)
+    finally:
+        for process in four:
+            process.terminate()
+            process.wait()
+    ros_agents.ANSWER_S = 60.0  # five nodes starting on a loaded machine take a few seconds
+    nodes = ros_agents.AgentNodes(_lab(1), "st-astar", time.monotonic() + 60, spawn=True)
+    try:
+        nodes.processes[2].kill()
+        nodes.processes[2].wait()
+        nodes.agents[2].plan_alone(0)
+    except HarnessError as error:
+        said["dead"] = str(error)
+    finally:
+        nodes.close()
+    return said
 
 
 def lab_on_the_cli() -> dict[str, Any]:
@@ -146,13 +183,23 @@ def test_every_tier_over_ros_plans_as_in_process_and_each_node_heard_its_ledger_
     assert got["exited"] == [0] * 6
 
 
-def test_agent_nodes_started_on_the_robots_are_used_and_stopped(ros_loopback: Loopback) -> None:
+def test_agent_nodes_started_on_the_robots_serve_run_after_run(ros_loopback: Loopback) -> None:
     got = ros_loopback.run(nodes_already_running, timeout=120)
-    output, ledger, _ = _solve(_lab(1))
-    assert got["status"] == output.status == "solved"
-    assert got["ledger"] == _record(ledger) and len(ledger) > 0
-    assert got["stats"]["alerts_heard"] == len(ledger) and got["stats"]["iu_heard"] == ledger.information_units
+    for scen in (1, 3):
+        run = got["runs"][str(scen)]
+        output, ledger, _ = _solve(_lab(scen))
+        assert run["status"] == output.status == "solved" and len(ledger) > 0
+        assert run["paths"] == [[list(c) for c in p] for p in output.paths]  # the second run starts afresh
+        assert run["ledger"] == _record(ledger)
+        assert run["stats"]["alerts_heard"] == len(ledger) and run["stats"]["iu_heard"] == ledger.information_units
+    assert got["alive"] == [True] * 5  # a stop ends the run, not the node
     assert got["codes"] == [0] * 5
+
+
+def test_a_missing_or_dead_agent_node_is_one_clear_error(ros_loopback: Loopback) -> None:
+    said = ros_loopback.run(missing_and_dead_nodes, timeout=120)
+    assert said["missing"] == "transport=ros: the agent node of robot5 did not answer in 3 s"
+    assert said["dead"] == "transport=ros: the agent node of robot3 exited (-9)"
 
 
 def test_lab_problems_over_ros_on_the_cli_count_what_the_ledger_counts(ros_loopback: Loopback) -> None:
@@ -188,3 +235,14 @@ def test_wire_carries_a_disclosure_and_a_map_unchanged() -> None:
 def test_an_agent_node_holds_nothing_of_the_coordinator() -> None:
     """The node's module reaches neither the coordinator nor other agents' plans (the information boundary)."""
     assert not {"Coordinator", "Occupancy", "detect", "ros_agents"} & set(vars(agent_node))
+
+
+def test_transport_ros_without_rclpy_is_refused_before_any_run(monkeypatch: pytest.MonkeyPatch) -> None:
+    import importlib.util
+
+    from harness.testing.fixtures import harness, user_error
+
+    find_spec = importlib.util.find_spec
+    monkeypatch.setattr(importlib.util, "find_spec", lambda name, *a: None if name == "rclpy" else find_spec(name, *a))
+    done = harness("run", "--solver", "icmapf", "--dataset", "lab", "--scen", "1", "--param", "transport=ros")
+    user_error(done, "--param transport=ros needs rclpy, which is not installed: pip install 'mapf-harness[ros]'")
