@@ -21,7 +21,7 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from ..errors import HarnessError
-from ..interfaces import Executor, Meter, Plugin, SolveContext, Solver, SolverOutput
+from ..interfaces import Executor, Meter, PlanRequest, Plugin, SolveContext, Solver, SolverOutput
 from ..ledger import InformationLedger
 from ..model import Cell, GridMap, Instance, Provenance
 from ..runner import RunResult, kill_after, run_isolated
@@ -60,6 +60,24 @@ class Solved(NamedTuple):
     output: SolverOutput
     ledger: InformationLedger
     stats: dict[str, Any]
+
+
+def undisclosed(requests: list[tuple[int, PlanRequest]], ledger: InformationLedger) -> list[str]:
+    """The information boundary of a method whose agents plan single-agent requests: for each
+    ``(agent, request)`` a planner was handed, every forbidden cell must have been disclosed to that
+    agent (as a cell of any kind but the joint planner's own), every moving sub-path state as a
+    ``dynamic-subpath`` state; what was not, one line each."""
+    problems = []
+    for agent, request in requests:
+        addressed = ledger.addressed_to(agent)
+        told = {(int(r), int(c)) for d in addressed if d.kind != "joint-window" for _, r, c, _ in d.items}
+        timed = {((int(r), int(c)), int(t)) for d in addressed if d.kind == "dynamic-subpath" for _, r, c, t in d.items}
+        problems += [
+            f"agent {agent}: forbidden {cell} never disclosed" for cell, _, _ in request.forbidden if cell not in told
+        ]
+        moving = [step for sub in request.moving for step in sub]
+        problems += [f"agent {agent}: moving state {step} never disclosed" for step in moving if step not in timed]
+    return problems
 
 
 def solve(solver_cls: type[Solver], inst: Instance, limit: float = 30, seed: int = 0, **params: Any) -> Solved:

@@ -13,7 +13,7 @@ import pytest
 from harness import InformationLedger, Instance, Planner, PlanRequest, plugins
 from harness.errors import HarnessError
 from harness.model import Cell, GridMap
-from harness.testing import Check, Solved, grid, instance
+from harness.testing import Check, Solved, grid, instance, undisclosed
 from harness.testing import solve as run_solver
 from harness.validate import validate
 from harness_icmapf import ICMAPF, TIER_ORDER, TIERS
@@ -158,18 +158,7 @@ def test_information_boundary(monkeypatch: pytest.MonkeyPatch) -> None:
     inst = dataset.generated("maze-8-8", 8, 3)
     output, ledger, stats = solve(inst)
     assert output.status == "solved" and ledger.information_units > 0
-    for agent, request in seen:
-        told = {
-            (int(r), int(c)) for d in ledger.addressed_to(agent) if d.kind != "joint-window" for _, r, c, _ in d.items
-        }
-        timed = {
-            ((int(r), int(c)), int(t))
-            for d in ledger.addressed_to(agent)
-            if d.kind == "dynamic-subpath"
-            for _, r, c, t in d.items
-        }
-        assert {cell for cell, _, _ in request.forbidden} <= told
-        assert {step for sub in request.moving for step in sub} <= timed
+    assert seen and not undisclosed(seen, ledger)
 
 
 def test_detection_agrees_with_the_core_validator() -> None:
@@ -318,3 +307,20 @@ def test_the_dynamic_tier_reuses_the_conflict_cells_it_is_told_were_sent() -> No
     assert DynamicTier().try_repair(repair, told, workspace)
     assert [d.kind for d in workspace.ledger] == ["static-cells", "dynamic-subpath"]
     assert told.subpaths == list(workspace.ledger)[1:] and told.shown_until == {1: conflict.time + 3 + 3}
+
+
+def test_the_boundary_check_names_what_was_never_disclosed() -> None:
+    from harness import PlanRequest
+
+    ledger = InformationLedger(2)
+    ledger.disclose(0, "static-cells", [(1, 2, 3, -1)])
+    ledger.disclose(0, "dynamic-subpath", [(1, 4, 4, 5)])
+    told = PlanRequest((0, 0), 0, (1, 1), forbidden=(((2, 3), 0, None),), moving=((((4, 4), 5),),))
+    assert undisclosed([(0, told)], ledger) == []
+    untold = PlanRequest((0, 0), 0, (1, 1), forbidden=(((2, 2), 0, None),), moving=((((4, 4), 6),),))
+    assert undisclosed([(0, untold), (1, told)], ledger) == [
+        "agent 0: forbidden (2, 2) never disclosed",
+        "agent 0: moving state ((4, 4), 6) never disclosed",
+        "agent 1: forbidden (2, 3) never disclosed",
+        "agent 1: moving state ((4, 4), 5) never disclosed",
+    ]

@@ -30,7 +30,7 @@ from harness import Planner, PlanRequest, plugins  # noqa: E402
 from harness.errors import HarnessError  # noqa: E402
 from harness.model import Cell, GridMap  # noqa: E402
 from harness.rollout import Action  # noqa: E402
-from harness.testing import grid, instance, solve  # noqa: E402
+from harness.testing import grid, instance, solve, undisclosed  # noqa: E402
 from harness.testing.fixtures import harness, user_error  # noqa: E402
 from harness.validate import validate  # noqa: E402
 from harness_icmapf import ICMAPF  # noqa: E402
@@ -387,18 +387,7 @@ def test_information_boundary(weights: dict[str, str], monkeypatch: pytest.Monke
     output, ledger, stats = solve(ICMAPF, inst, planner=f"rl:weights={weights['compass']}")
     assert output.status == "solved" and ledger.information_units > 0
     assert stats["planner"]["policy_plans"] > 0 and observed
-    for agent, request in seen:
-        told = {
-            (int(r), int(c)) for d in ledger.addressed_to(agent) if d.kind != "joint-window" for _, r, c, _ in d.items
-        }
-        timed = {
-            ((int(r), int(c)), int(t))
-            for d in ledger.addressed_to(agent)
-            if d.kind == "dynamic-subpath"
-            for _, r, c, t in d.items
-        }
-        assert {cell for cell, _, _ in request.forbidden} <= told
-        assert {step for sub in request.moving for step in sub} <= timed
+    assert seen and not undisclosed(seen, ledger)
     for request, here, planes in observed:
         held = {cell for cell, _, _ in request.forbidden} | {cell for sub in request.moving for cell, _ in sub}
         assert {(int(r), int(c)) for r, c in np.argwhere(planes[DYNAMIC])} <= held
