@@ -43,9 +43,12 @@ PAPER_ICMAPF = {10: (100, 50.5, 3.6), 20: (100, 56.0, 18.8), 30: (100, 55.5, 66.
                 90: (95, 82.8, 1909.0), 100: (85, 76.5, 3553.8)}  # fmt: skip
 
 
+ALGO = "ddqn"  # --algo
+
+
 def rl_planner(weights: str | None) -> Any:
     params = {"weights": weights} if weights else {}
-    return plugins.PLANNERS.get("rl")(**params)
+    return plugins.PLANNERS.get("rl")(algo=ALGO, **params)
 
 
 def single(tasks: Sequence[tuple[GridMap, Cell, Cell]], weights: str | None) -> tuple[float, float, int]:
@@ -105,7 +108,7 @@ def run_icmapf(args: argparse.Namespace) -> None:
 
     dataset = plugins.DATASETS.get("movingai")(notify=lambda line: print(line, file=sys.stderr))
     solver = plugins.SOLVERS.get("icmapf")
-    rl = "rl" + (f":weights={args.weights}" if args.weights else "")
+    rl = f"rl:algo={args.algo}" + (f",weights={args.weights}" if args.weights else "")
     print("| agents | planner | SR % (paper) | MS (paper) | IU (paper) | fallbacks / policy plans | median s |")
     print("|---|---|---|---|---|---|---|")
     with ResultStore(args.out) as store:
@@ -156,12 +159,15 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("part", choices=("single", "icmapf", "inference"))
     parser.add_argument("--weights", help="a state dict (default: the shipped checkpoint)")
+    parser.add_argument("--algo", default="ddqn", choices=("ddqn", "ppo"), help="the network the weights are for")
     parser.add_argument("--requests", type=int, default=200)
     parser.add_argument("--agents", default="10:100:10")
     parser.add_argument("--scens", default="1:5")
     parser.add_argument("--time-limit", type=float, default=60.0)
     parser.add_argument("--out", default="results/bench-rl.db")
     args = parser.parse_args()
+    global ALGO
+    ALGO = args.algo
     limit_threads()
     {"single": run_single, "icmapf": run_icmapf, "inference": run_inference}[args.part](args)
 

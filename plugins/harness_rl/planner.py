@@ -280,7 +280,10 @@ class RLPlanner(Planner):
             "cpu", "network widths: the appendix's (paper) or half of each (cpu)", choices=("paper", "cpu")
         ),
         "algo": Parameter(
-            "ddqn", "the network the weights are for: ResNetDQN (ddqn) or PPOActorCritic (ppo)", choices=("ddqn", "ppo")
+            "ppo",
+            "the network the weights are for: PPOActorCritic (ppo; the default, which planned more requests itself"
+            " than ddqn on every row of the single-agent benchmark) or ResNetDQN (ddqn)",
+            choices=("ppo", "ddqn"),
         ),
         "max_policy_steps": Parameter(256, "policy steps a request may take before space-time A* plans it", minimum=1),
         "device": NETWORK_PARAMETERS["device"],

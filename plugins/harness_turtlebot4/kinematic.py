@@ -15,7 +15,7 @@ command timeout).
 from __future__ import annotations
 
 import re
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -84,6 +84,9 @@ class KinematicWorld:
 
     def now(self) -> float:
         return self.time
+
+    def flush(self, until: Callable[[], bool]) -> None:
+        """Nothing is in flight here: a message is heard when it is sent."""
 
     def wait(self, seconds: float) -> None:
         for _ in range(max(1, round(seconds / self.tick))):

@@ -41,6 +41,10 @@ class Clock(Protocol):
 
     def wait(self, seconds: float) -> None: ...
 
+    def flush(self, until: Callable[[], bool]) -> None:
+        """Deliver messages already sent, without letting time pass, until ``until()`` holds (bounded)."""
+        ...
+
 
 @dataclass(frozen=True)
 class Settings:
@@ -140,6 +144,7 @@ class Lockstep:
             self.headings[r] = math.radians(MOVES[move])
             ctrl.begin(wrap(self.headings[r] - self.starts[r].yaw), self.s.cell_size)
         published = [False] * len(self.links)
+        flushed = False
         began = self.clock.now()
         self.began = began if self.began is None else self.began
         while True:
@@ -154,6 +159,10 @@ class Lockstep:
                 self._check(r, step)
             self.current = None
             heard = [link.synced(step) for link in self.links]
+            if all(published) and not all(heard) and not flushed:  # the last message is on its way
+                flushed = True
+                self.clock.flush(lambda: all(link.synced(step) for link in self.links))
+                heard = [link.synced(step) for link in self.links]
             self._show(step, heard)
             if all(heard):
                 return

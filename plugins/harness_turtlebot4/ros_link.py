@@ -35,6 +35,7 @@ from .model import Pose
 from .ros_sim import ACK_TOPIC, NODE_OPTIONS, SUMMARY_PREFIX, SYNC_TOPIC, odometry_qos, parse_sync, sync_qos
 
 ANSWER_S = 10.0  # wall seconds for a service, discovery or the clock to answer
+FLUSH_S = 1.0  # wall seconds a step's last barrier message may take to be heard before time passes again
 CATCH_UP_S = 0.25  # wall seconds a simulated period waits for odometry that has not arrived yet
 STALE_S = 0.5  # odometry this old (node clock): check whether the robot's node is still there
 
@@ -95,6 +96,14 @@ class RosFleet:
                 self.stopped = last
                 raise LinkDown(f"the clock stopped at {last:.2f} s")
         self._catch_up()
+
+    def flush(self, until: Callable[[], bool]) -> None:
+        """Serve callbacks without acknowledging the period (on a simulated clock no time passes) until
+        ``until()`` or ``FLUSH_S`` of wall time: a message's trip over DDS takes wall time, which a
+        simulator at ``speedup`` would otherwise turn into that many times more simulated time."""
+        began = time.monotonic()
+        while not until() and time.monotonic() - began < FLUSH_S:
+            self.spin(0.001)
 
     def _catch_up(self) -> None:
         """On a simulated clock, wait (at most ``CATCH_UP_S`` of wall time) for this period's odometry from

@@ -22,7 +22,7 @@ import pytest
 
 torch = pytest.importorskip("torch")
 
-from hypothesis import HealthCheck, given, settings  # noqa: E402
+from hypothesis import HealthCheck, assume, given, settings  # noqa: E402
 from hypothesis import strategies as st  # noqa: E402
 
 import harness_rl  # noqa: E402
@@ -222,6 +222,9 @@ def test_every_plan_satisfies_its_request_as_st_astar_does(
     fuzzed: dict[str, RLPlanner], which: str, case: tuple[GridMap, PlanRequest]
 ) -> None:
     g, request = case
+    # Another agent on the start cell at the start time is a contradictory request: there st-astar's
+    # answer is valid but not always the shortest, so the length comparison below would not hold.
+    assume((request.start, request.start_time) not in {state for sub in request.moving for state in sub})
     planner, before = fuzzed[which], fuzzed[which].counts()
     ours, theirs = planner.plan(g, request, None), SpaceTimeAStar().plan(g, request, None)
     counts = {name: planner.counts()[name] - before[name] for name in COUNTS}
@@ -384,7 +387,7 @@ def test_information_boundary(weights: dict[str, str], monkeypatch: pytest.Monke
     monkeypatch.setattr(agent_module.Agent, "__init__", spying_init)
     monkeypatch.setattr(Walk, "observation", spying_observation)
     inst = plugins.DATASETS.get("builtin")().generated("maze-8-8", 8, 3)
-    output, ledger, stats = solve(ICMAPF, inst, planner=f"rl:weights={weights['compass']}")
+    output, ledger, stats = solve(ICMAPF, inst, planner=f"rl:algo=ddqn,weights={weights['compass']}")
     assert output.status == "solved" and ledger.information_units > 0
     assert stats["planner"]["policy_plans"] > 0 and observed
     assert seen and not undisclosed(seen, ledger)
@@ -411,7 +414,7 @@ def test_icmapf_with_rl_solves_plans_s1_as_one_batch_and_declares_its_counts(
 
     monkeypatch.setattr(RLPlanner, "plan_batch", counting)
     inst = plugins.DATASETS.get("builtin")().generated("maze-8-8", 8, 3)
-    output, ledger, stats = solve(ICMAPF, inst, planner=f"rl:weights={weights['ddqn']},max_policy_steps=40")
+    output, ledger, stats = solve(ICMAPF, inst, planner=f"rl:algo=ddqn,weights={weights['ddqn']},max_policy_steps=40")
     assert output.status == "solved" and output.paths is not None and validate(inst, output.paths) == []
     assert ledger.information_units > 0  # conflicts were repaired, so S4 replanned too
     assert batches[0] == 8  # S1: every agent's request in one batch
@@ -525,17 +528,19 @@ def test_the_training_normalisation_beside_the_weights_is_applied_as_training_ap
         planner_module.load_network(weights_file, "ddqn", "cpu", torch.device("cpu"))
 
 
-def test_the_shipped_checkpoint_is_the_default_and_plans_open_mazes_itself() -> None:
-    """``checkpoints/ddqn-cpu.pt``: loaded strictly with weights_only by default, its metadata the
-    documented run, and on 11x11 mazes without obstacles (seeded, not the benchmark's seed) the policy
-    plans most requests itself (the benchmark measured 88 % of 200), every path valid."""
+@pytest.mark.parametrize(("algo", "least"), [("ppo", 30), ("ddqn", 24)])
+def test_the_shipped_checkpoints_load_and_plan_open_mazes_themselves(algo: str, least: int) -> None:
+    """``checkpoints/ALGO-cpu.pt`` (ppo the default): loaded strictly with weights_only, its metadata
+    the documented run, and on 11x11 mazes without obstacles (seeded, not the benchmark's seed) the
+    policy plans most requests itself (the benchmark measured 98 % (ppo) and 88 % (ddqn) of 200),
+    every path valid."""
     import json
 
     from harness_rl.env import Stage, generate_maze
 
-    metadata = json.loads((planner_module.CHECKPOINTS / "ddqn-cpu.json").read_text())
-    assert (metadata["algo"], metadata["preset"], metadata["seed"], metadata["episodes"]) == ("ddqn", "cpu", 0, 2500)
-    planner = RLPlanner()
+    metadata = json.loads((planner_module.CHECKPOINTS / f"{algo}-cpu.json").read_text())
+    assert (metadata["algo"], metadata["preset"], metadata["seed"], metadata["episodes"]) == (algo, "cpu", 0, 2500)
+    planner = RLPlanner() if algo == "ppo" else RLPlanner(algo=algo)
     rng = np.random.default_rng(7)
     for maze in (generate_maze(rng, Stage(0.0, 0)) for _ in range(40)):
         request = PlanRequest(maze.start, 0, maze.goal, park=True)
@@ -543,4 +548,4 @@ def test_the_shipped_checkpoint_is_the_default_and_plans_open_mazes_itself() -> 
         assert path is not None and not problems(maze.grid, request, path)
     counts = planner.counts()
     assert counts["policy_plans"] + counts["fallbacks"] == 40
-    assert counts["policy_plans"] >= 24
+    assert counts["policy_plans"] >= least
