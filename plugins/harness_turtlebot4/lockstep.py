@@ -18,8 +18,11 @@ step's segment (``drift``), a link that went down (``crash``), and Ctrl-C
 
 from __future__ import annotations
 
+import contextlib
 import math
-from collections.abc import Callable, Sequence
+import signal
+import threading
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field
 from typing import Any, Protocol
 
@@ -78,6 +81,20 @@ def world(cell: Cell, cell_size: float) -> tuple[float, float]:
     return cell[1] * cell_size, -cell[0] * cell_size
 
 
+@contextlib.contextmanager
+def _ctrl_c_as_a_flag() -> Iterator[Callable[[], bool]]:
+    """SIGINT sets a flag instead of raising (in the main thread; elsewhere signals are not ours)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield lambda: False
+        return
+    seen: list[int] = []
+    previous = signal.signal(signal.SIGINT, lambda signum, frame: seen.append(signum))
+    try:
+        yield lambda: bool(seen)
+    finally:
+        signal.signal(signal.SIGINT, previous)
+
+
 class _Fault(Exception):
     def __init__(self, kind: str, robot: int | None, why: str):
         super().__init__(why)
@@ -108,8 +125,18 @@ class Lockstep:
         self.messages = 0
         self.step_poses: list[list[Pose]] = []
         self.step_headings: list[list[float]] = []
+        self.interrupted: Callable[[], bool] = lambda: False
 
     def run(self) -> Outcome:
+        """The plan, step by step; a fault or Ctrl-C stops every robot (see the module docstring).
+
+        While it runs, Ctrl-C only sets a flag that each control tick checks: a KeyboardInterrupt
+        raised inside rclpy's C++ (taking a message) surfaces as a RuntimeError, not as itself."""
+        with _ctrl_c_as_a_flag() as interrupted:
+            self.interrupted = interrupted
+            return self._run()
+
+    def _run(self) -> Outcome:
         times: list[float] = []
         try:
             for r, link in enumerate(self.links):
@@ -117,6 +144,7 @@ class Lockstep:
                 link.reset_pose()
             self.current = None
             self.clock.wait(STABILISE_S)
+            self._checkpoint()
             horizon = max(len(p) for p in self.plan) - 1
             for step in range(1, horizon + 1):
                 began = self.clock.now()
@@ -171,6 +199,12 @@ class Lockstep:
                 kind = "loss" if published[late[0]] else "timeout"
                 raise _Fault(kind, late[0], f"not heard within {self.s.step_timeout:g} s")
             self.clock.wait(self.s.tick)
+            self._checkpoint()
+
+    def _checkpoint(self) -> None:
+        """Where a Ctrl-C received since the last tick is acted on."""
+        if self.interrupted():
+            raise KeyboardInterrupt
 
     def _show(self, step: int, heard: list[bool]) -> None:
         """Tell the watcher, when there is one and a robot's phase or barrier state changed."""

@@ -53,12 +53,21 @@ def faults() -> dict[str, Any]:
 
 
 def execute_on_ros() -> dict[str, Any]:
-    """The hand-made plan on the ROS simulator, in a process of its own (a body for ``ros.spawn``)."""
-    return _execute("ros")
+    """A 20-step plan on the ROS simulator, in a process of its own (a body for ``ros.spawn``): robot
+    ``i`` walks row ``i`` of an open 6x6 grid from column 0 to 5 and back, twice."""
+    from harness.testing import grid, instance
+    from harness_turtlebot4 import TurtleBot4
+
+    columns = [0, 1, 2, 3, 4, 5, 4, 3, 2, 1, 0, 1, 2, 3, 4, 5, 4, 3, 2, 1, 0]
+    paths = [[(row, col) for col in columns] for row in range(5)]
+    inst = instance(grid(*["......"] * 6), [p[0] for p in paths], [p[-1] for p in paths])
+    report = TurtleBot4().execute(inst, paths, TurtleBot4.options({"sim": "ros", "noise": 0.0, "slip": 0.0}))
+    return {"completed": report.completed, "messages": report.messages, "trace": report.trace, **report.details}
 
 
 def interrupted() -> dict[str, Any]:
-    """Ctrl-C (SIGINT) to the process running the executor, once every robot acknowledged step 2."""
+    """Ctrl-C (SIGINT) to the process running the executor, once every robot was heard at one step
+    of the 20 (the listener is up before the executor starts; a long plan leaves seconds to stop)."""
     import os
     import signal
     import time
@@ -71,7 +80,6 @@ def interrupted() -> dict[str, Any]:
 
     from harness_turtlebot4.ros_sim import SYNC_TOPIC, parse_sync, sync_qos
 
-    child = ros.spawn(execute_on_ros)
     context = Context()
     rclpy.init(context=context)
     node = Node("listener", context=context)
@@ -79,9 +87,15 @@ def interrupted() -> dict[str, Any]:
     node.create_subscription(String, SYNC_TOPIC, lambda m: heard.add(m.data), sync_qos(5))
     executor = SingleThreadedExecutor(context=context)
     executor.add_node(node)
+    child = ros.spawn(execute_on_ros)
     began = time.monotonic()
-    while not {f"robot{r} 2" for r in range(1, 6)} <= heard and time.monotonic() - began < 60:
-        executor.spin_once(timeout_sec=0.05)
+
+    def a_whole_step() -> bool:  # every robot heard at one step: the lockstep is running
+        steps = [parse_sync(text) for text in heard]
+        return any(sum(1 for p in steps if p and p[1] == k) == 5 for k in range(1, 20))
+
+    while not a_whole_step() and time.monotonic() - began < 60:
+        executor.spin_once(timeout_sec=0.01)
     os.kill(child.process.pid, signal.SIGINT)
     executor.shutdown()
     context.try_shutdown()
@@ -174,11 +188,11 @@ def test_a_fault_ends_with_zero_velocity_received_by_every_live_robot(loopback: 
 def test_ctrl_c_stops_every_robot_with_a_zero_command(loopback: Loopback) -> None:
     got = loopback.run(interrupted, timeout=150)
     run = got["report"]
-    assert 2 in got["heard_steps"]
+    assert got["heard_steps"] and min(got["heard_steps"]) < 20
     assert not run["completed"] and run["status"] == "fault"
     [fault] = run["faults"]
-    assert fault["kind"] == "interrupt" and fault["step"] >= 2  # step 2's barrier may not have been heard yet
-    assert len(run["trace"]) - 1 < 6  # stopped before the plan's end
+    assert fault["kind"] == "interrupt" and fault["step"] >= 1
+    assert len(run["trace"]) - 1 < 20  # stopped before the plan's end
     assert len(run["simulated_robots"]) == 5
     assert all(s["last_command"] == [0.0, 0.0] for s in run["simulated_robots"])
 

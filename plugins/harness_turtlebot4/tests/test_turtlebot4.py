@@ -239,3 +239,31 @@ def test_faults_parse_and_bad_ones_are_one_error() -> None:
         run(faults="drift:7@1")
     with pytest.raises(HarnessError, match="no step 9"):
         run(faults="drift:0@9")
+
+
+class Signalling(Interrupting):
+    """A link that sends this process a real SIGINT (Ctrl-C) once, after ``after`` commands."""
+
+    def send(self, linear: float, angular: float) -> None:
+        import os
+        import signal
+
+        self.after -= 1
+        if self.after == 0:
+            os.kill(os.getpid(), signal.SIGINT)
+        self.link.send(linear, angular)
+
+
+def test_a_real_ctrl_c_is_acted_on_at_the_next_tick_and_stops_every_robot() -> None:
+    """SIGINT only sets a flag while the lockstep runs (so it cannot surface inside rclpy's C++ as
+    another error); the next tick stops every robot, and the handler is given back afterwards."""
+    import signal
+
+    before = signal.getsignal(signal.SIGINT)
+    world = KinematicWorld(5, seed=1)
+    links: list[Any] = list(world.links)
+    links[2] = Signalling(links[2], 300)
+    outcome = Lockstep(links, world, PLAN, Settings()).run()
+    assert not outcome.completed and outcome.faults[0]["kind"] == "interrupt"
+    assert last_commands(world) == [(0.0, 0.0)] * 5
+    assert signal.getsignal(signal.SIGINT) is before
