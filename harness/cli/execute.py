@@ -66,9 +66,10 @@ class Plan:
         ledger: InformationLedger | None,
         store: Path | None = None,
         run_id: int | None = None,
+        stats: str | None = None,
     ) -> None:
         self.instance, self.paths, self.ledger, self.store, self.run_id = instance, paths, ledger, store, run_id
-        self.heard: dict[str, int] | None = None  # planned distributed: what the agent nodes counted
+        self.heard = _heard(json.loads(stats or "{}"))  # planned distributed: what the agent nodes counted
 
 
 @click.command("execute")
@@ -308,9 +309,7 @@ def _stored(results: str | None, run_id: int | None) -> Plan:
     if run.paths is None:
         raise HarnessError(f"{results}: run {run_id} has no solution to execute (status {run.row['status']})")
     paths = _checked(run.instance, run.paths, f"{results}: run {run_id}")
-    plan = Plan(run.instance, paths, run.ledger, Path(results), run_id)
-    plan.heard = _heard(json.loads(run.row["stats"] or "{}"))
-    return plan
+    return Plan(run.instance, paths, run.ledger, Path(results), run_id, run.row["stats"])
 
 
 def _heard(stats: dict[str, Any]) -> dict[str, int] | None:
@@ -386,9 +385,7 @@ def _planned(
     paths = unpack_paths(row["solution"])
     if row["status"] != "solved" or paths is None:
         raise HarnessError(f"{solver} did not solve {chosen[0].provenance.label} ({row['status']}); nothing to execute")
-    plan = Plan(chosen[0], paths, unpack_ledger(row["ledger"]), Path(out), int(row["id"]))
-    plan.heard = _heard(json.loads(row["stats"] or "{}"))
-    return plan
+    return Plan(chosen[0], paths, unpack_ledger(row["ledger"]), Path(out), int(row["id"]), row["stats"])
 
 
 def _planning(kind: str, instance: Instance, row: object) -> None:

@@ -33,6 +33,7 @@ from .wire import (
     cells,
     decode,
     disclosure_of,
+    encode_reply,
     grid_of,
     qos,
 )
@@ -82,8 +83,7 @@ class AgentNode:
             answer = {"error": f"{type(error).__name__}: {error}"}
         self.messages += 1
         if answer is not None and "request" in message:
-            reply = {"reply": message["request"], "run": self.run, **answer}
-            self.out.publish(String(data=_json(reply)))
+            self.out.publish(String(data=encode_reply(message["request"], self.run, **answer)))
 
     # --- what the coordinator sends ----------------------------------------------------
 
@@ -145,12 +145,6 @@ class AgentNode:
 def _deadline(message: dict[str, Any]) -> float:
     """The coordinator's deadline as this node's own clock (the request says how many seconds are left)."""
     return time.monotonic() + float(message["seconds"])
-
-
-def _json(fields: dict[str, Any]) -> str:
-    import json
-
-    return json.dumps(fields, separators=(",", ":"))
 
 
 def main(argv: Sequence[str] | None = None) -> None:

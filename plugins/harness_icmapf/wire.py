@@ -68,6 +68,10 @@ def encode(op: Op, **fields: Any) -> str:
     return json.dumps({"op": op.value, **fields}, separators=(",", ":"))
 
 
+def encode_reply(request: int, run: str | None, **fields: Any) -> str:
+    return json.dumps({"reply": request, "run": run, **fields}, separators=(",", ":"))
+
+
 def decode(text: str) -> dict[str, Any]:
     message = json.loads(text)
     if not isinstance(message, dict):

@@ -113,6 +113,7 @@ class Lockstep:
         watch: Callable[[Progress], None] | None = None,
     ):
         self.links, self.clock, self.plan, self.s, self.watch = list(links), clock, plan, settings, watch
+        self.horizon = max(len(p) for p in plan) - 1  # the plan's last step
         self.began: float | None = None  # clock time the first step began
         self.shown: tuple[Any, ...] = ()  # what the watcher was last shown
         yaw = math.radians(settings.initial_heading)
@@ -145,8 +146,7 @@ class Lockstep:
             self.current = None
             self.clock.wait(STABILISE_S)
             self._checkpoint()
-            horizon = max(len(p) for p in self.plan) - 1
-            for step in range(1, horizon + 1):
+            for step in range(1, self.horizon + 1):
                 began = self.clock.now()
                 self._step(step)
                 times.append(self.clock.now() - began)
@@ -221,8 +221,7 @@ class Lockstep:
             robots.append(
                 RobotProgress(link.name, target, ctrl.phase, heard[r], pose.x, pose.y, math.degrees(pose.yaw))
             )
-        steps = max(len(p) for p in self.plan) - 1
-        self.watch(Progress(step, steps, self.clock.now() - (self.began or 0.0), tuple(robots)))
+        self.watch(Progress(step, self.horizon, self.clock.now() - (self.began or 0.0), tuple(robots)))
 
     def _check(self, r: int, step: int) -> None:
         """Raise a fault if robot ``r``'s odometry is stale or off the step's segment."""
