@@ -151,7 +151,7 @@ def test_bad_limits_and_parameters_are_one_line_and_nothing_is_written(
 @pytest.mark.parametrize(
     ("param", "line"),
     [
-        ("tiers=bogus", "--param tiers=bogus: tiers are yield, static, dynamic, joint"),
+        ("tiers=bogus", "--param tiers=bogus: tiers are wait, yield, static, dynamic, joint"),
         ("planner=nonexistent", "--param planner=nonexistent: unknown planner 'nonexistent' (available: rl, st-astar)"),
         ("joint_agents=1", "--param joint_agents=1: expected an integer of at least 2"),
         ("try_other=perhaps", "--param try_other=perhaps: expected true or false"),

@@ -26,7 +26,7 @@ from .agent import Planning
 from .coordinator import Coordinator
 from .planner import SpaceTimeAStar
 from .settings import Policy, Reentry, Settings
-from .tiers import TIER_ORDER, TIERS, Tier
+from .tiers import DEFAULT_TIERS, TIER_ORDER, TIERS, Tier
 
 __version__ = "0.1.0"
 __all__ = ["ICMAPF", "TIER_ORDER", "TIERS", "Settings", "SpaceTimeAStar", "Tier"]
@@ -48,7 +48,9 @@ class ICMAPF(Solver):
             2, "S4.0: moves to the farthest parking cell considered (paper: 1 to 3)", minimum=0
         ),
         "max_wait": Parameter(8, "S4.0: longest wait at a parking cell", minimum=0),
-        "static_rounds": Parameter(3, "S4.1: rounds of adding the cells a candidate still collides on", minimum=1),
+        "static_rounds": Parameter(
+            10, "S4.1: rounds of adding the cells a candidate still collides on (rehearsed)", minimum=1
+        ),
         "dynamic_rounds": Parameter(
             3, "S4.2: rounds of sharing sub-paths of the agents a candidate still hits", minimum=1
         ),
@@ -63,7 +65,7 @@ class ICMAPF(Solver):
         "joint_expansions": Parameter(20000, "S4.3: joint A* expansion budget", minimum=1),
         "repairs_per_agent": Parameter(60, "repairs one agent may make per phase before it is deferred", minimum=1),
         "phases": Parameter(3, "phases: deferred agents are reintroduced in the next one, limits relaxed", minimum=1),
-        "tiers": Parameter(",".join(TIER_ORDER), "tiers in the order tried (a subset may be given)"),
+        "tiers": Parameter(",".join(DEFAULT_TIERS), f"tiers in the order tried, a subset of {','.join(TIER_ORDER)}"),
         "try_other": Parameter(True, "if every tier fails for the selected agent, try them for the other one"),
         "reenter": Parameter(
             Reentry.AT_START.value,
@@ -71,7 +73,7 @@ class ICMAPF(Solver):
             choices=tuple(r.value for r in Reentry),
         ),
         "planner": Parameter(
-            "st-astar",
+            "st-astar:highway=3",
             "single-agent planner used by S1 and S4: NAME or NAME:KEY=VALUE,KEY=VALUE with its parameters"
             " (see `harness plugins NAME`)",
         ),

@@ -21,9 +21,21 @@ from harness.model import Cell
 from harness.search import DeadlineExceeded
 
 from .agent import Agent, AgentView, Planning, plan_all_alone
-from .detect import Conflict, Occupancy, at, detect, rest_time
+from .detect import Conflict, ConflictBook, Occupancy, at, rest_time
 from .settings import Policy, Reentry, Settings
 from .tiers import Item, Repair, Told, manhattan
+
+
+class StandIn(Agent):
+    """The coordinator's copy of one agent's planning: the same planner, the
+    agent's own plan, and nothing it was told. The coordinator, which sees every
+    plan anyway, rehearses a replan on it under constraints it has not sent, to
+    find the few that suffice before telling the agent anything; what a
+    stand-in is shown reaches no agent (and is not in the ledger)."""
+
+    def __init__(self, view: AgentView, planner: Planner) -> None:
+        self.view = view
+        self.planner = planner
 
 
 class Coordinator:
@@ -43,6 +55,7 @@ class Coordinator:
         agents: Sequence[Planning] | None = None,
     ) -> None:
         self.instance, self.grid, self.ledger, self.settings = instance, instance.grid, ledger, settings
+        self.planner = planner
         self.rng = random.Random(seed)
         self.deadline = deadline
         self.stats = stats
@@ -75,7 +88,8 @@ class Coordinator:
             agent.adopt(path)
             paths.append(path)
         self.occupancy = Occupancy(paths)
-        self.stats["initial_conflicts"] = len(detect(paths))
+        self.book = ConflictBook(self.occupancy)
+        self.stats["initial_conflicts"] = len(self.book.conflicts())
         for phase in range(1, self.settings.phases + 1):
             self.stats["phases"] = phase
             self.scale = phase
@@ -87,7 +101,7 @@ class Coordinator:
             self._resolve_all()
             if not self.deferred:
                 break
-        if self.deferred or detect(self.occupancy.paths):
+        if self.deferred or self.book.conflicts():
             return None
         return [list(p) for p in self.occupancy.paths]
 
@@ -95,7 +109,7 @@ class Coordinator:
         while True:
             if time.monotonic() > self.deadline:
                 raise DeadlineExceeded
-            conflicts = detect(self.occupancy.paths)
+            conflicts = self.book.conflicts()
             if not conflicts:
                 return
             self.stats["iterations"] += 1
@@ -178,10 +192,16 @@ class Coordinator:
         before = old if old is not None else self.occupancy.paths[agent]
         return end + max(0, len(candidate) - len(before)) + self.settings.lookahead * self.scale
 
+    def standin(self, agent: int) -> Planning:
+        """A stand-in for ``agent`` to rehearse a replan with (``StandIn``)."""
+        start, goal = self.instance.starts[agent], self.instance.goals[agent]
+        return StandIn(AgentView(self.grid, agent, start, goal, list(self.occupancy.paths[agent])), self.planner)
+
     # --- helpers ---------------------------------------------------------------------------
 
     def _commit(self, agent: int, path: list[Cell], count: bool = True) -> None:
         self.occupancy.replace(agent, path)
+        self.book.changed(agent)
         self.agents[agent].adopt(path)
         if count:
             self.repairs[agent] += 1

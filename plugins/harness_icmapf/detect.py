@@ -7,9 +7,9 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 from harness.model import Cell
-from harness.search.conflicts import Conflict, at, detect, rest_time
+from harness.search.conflicts import Conflict, ConflictKind, at, detect, rest_time
 
-__all__ = ["Conflict", "Occupancy", "at", "detect", "rest_time"]
+__all__ = ["Conflict", "ConflictBook", "Occupancy", "at", "conflicts_of", "detect", "rest_time"]
 
 
 class Occupancy:
@@ -20,7 +20,9 @@ class Occupancy:
         self.paths = [list(p) for p in paths]
         self.cells: dict[tuple[Cell, int], set[int]] = {}
         self.moves: dict[tuple[int, Cell, Cell], set[int]] = {}
-        self.resting: dict[Cell, tuple[int, int]] = {}
+        self.resting: dict[Cell, tuple[int, int]] = {}  # cell -> (agent, rest time), the earliest to rest there
+        self._all_resting: dict[Cell, dict[int, int]] = {}  # cell -> every agent resting there (a deferred
+        # agent parked at its start may rest on another's goal): removing one must not forget the other
         for agent, path in enumerate(self.paths):
             self._add(agent, path)
 
@@ -30,7 +32,8 @@ class Occupancy:
             self.cells.setdefault((path[t], t), set()).add(agent)
             if path[t + 1] != path[t]:
                 self.moves.setdefault((t, path[t], path[t + 1]), set()).add(agent)
-        self.resting[path[-1]] = (agent, rest)
+        self._all_resting.setdefault(path[-1], {})[agent] = rest
+        self._set_resting(path[-1])
 
     def _remove(self, agent: int, path: list[Cell]) -> None:
         rest = rest_time(path)
@@ -38,8 +41,16 @@ class Occupancy:
             self.cells[(path[t], t)].discard(agent)
             if path[t + 1] != path[t]:
                 self.moves[(t, path[t], path[t + 1])].discard(agent)
-        if self.resting.get(path[-1], (None,))[0] == agent:
-            del self.resting[path[-1]]
+        self._all_resting[path[-1]].pop(agent, None)
+        self._set_resting(path[-1])
+
+    def _set_resting(self, cell: Cell) -> None:
+        there = self._all_resting.get(cell)
+        if there:
+            agent = min(there, key=lambda a: (there[a], a))
+            self.resting[cell] = (agent, there[agent])
+        else:
+            self.resting.pop(cell, None)
 
     def replace(self, agent: int, path: list[Cell]) -> None:
         self._remove(agent, self.paths[agent])
@@ -68,3 +79,66 @@ class Occupancy:
                     if other != agent:
                         found.append((t, path[t + 1], other))
         return found
+
+
+class ConflictBook:
+    """The conflicts of the plans in an ``Occupancy``, kept up to date as plans
+    change: after a repair only the changed agents' conflicts are found again
+    (against the index), where ``detect`` would go over every path. Ordered by
+    time, then agents, kind and cells; the same conflicts ``detect`` finds
+    (``tests/test_icmapf.py`` checks it against ``detect`` over random repairs)."""
+
+    def __init__(self, occupancy: Occupancy) -> None:
+        self.occupancy = occupancy
+        self.of: dict[int, set[Conflict]] = {a: set() for a in range(len(occupancy.paths))}
+        for conflict in detect(occupancy.paths):
+            for a in conflict.agents:
+                self.of[a].add(conflict)
+        self.dirty: set[int] = set()
+
+    def changed(self, agent: int) -> None:
+        """``agent``'s plan was replaced in the occupancy."""
+        self.dirty.add(agent)
+
+    def conflicts(self) -> list[Conflict]:
+        for agent in self.dirty:
+            for conflict in self.of[agent]:
+                for a in conflict.agents:
+                    if a != agent:
+                        self.of[a].discard(conflict)
+            self.of[agent] = set()
+        for agent in self.dirty:
+            for conflict in conflicts_of(self.occupancy, agent):
+                for a in conflict.agents:
+                    self.of[a].add(conflict)
+        self.dirty.clear()
+        every = set().union(*self.of.values()) if self.of else set()
+        return sorted(every, key=lambda c: (c.time, c.agents, c.kind, c.cells))
+
+
+def conflicts_of(occupancy: Occupancy, agent: int) -> set[Conflict]:
+    """Every conflict of ``agent``'s plan with another, in ``detect``'s form:
+    a vertex conflict names the lower agent first; a swap's cells are the move
+    of the higher agent; a target conflict names the resting agent first."""
+    path = occupancy.paths[agent]
+    rest = rest_time(path)
+    found: set[Conflict] = set()
+    for t in range(rest):
+        cell, following = path[t], path[t + 1]
+        for other in occupancy.cells.get((cell, t), ()):
+            if other != agent:
+                found.add(Conflict(t, ConflictKind.VERTEX, (cell,), (min(agent, other), max(agent, other))))
+        parked = occupancy.resting.get(cell)
+        if parked is not None and parked[0] != agent and t >= parked[1]:
+            found.add(Conflict(t, ConflictKind.TARGET, (cell,), (parked[0], agent), parked[0]))
+        if following != cell:
+            for other in occupancy.moves.get((t, following, cell), ()):
+                if other != agent:
+                    cells = (cell, following) if agent > other else (following, cell)
+                    found.add(Conflict(t, ConflictKind.EDGE, cells, (min(agent, other), max(agent, other))))
+    goal, horizon = path[-1], max(len(p) for p in occupancy.paths)
+    for t in range(rest, horizon):
+        for other in occupancy.cells.get((goal, t), ()):
+            if other != agent:
+                found.add(Conflict(t, ConflictKind.TARGET, (goal,), (agent, other), agent))
+    return found

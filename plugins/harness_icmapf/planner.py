@@ -4,9 +4,11 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
-from harness import Planner, PlanRequest
+from harness import Parameter, Planner, PlanRequest
 from harness.model import Cell, GridMap
 from harness.search import ReservationTable, space_time_astar
+
+from .traffic import highway_path
 
 Box = tuple[int, int, int, int]  # row0, col0, row1, col1, inclusive
 
@@ -47,11 +49,25 @@ def box_cells(grid: GridMap, box: Box) -> set[int]:
 class SpaceTimeAStar(Planner):
     """Space-time A*; ties between equally short routes are broken by a salt
     drawn from the agent's own start and goal, so that agents planning alone do
-    not all crowd onto the same one of many equal routes."""
+    not all crowd onto the same one of many equal routes.
+
+    With ``highway`` above 1, a request with no constraints (planning alone,
+    S1 and re-entry) follows the map's traffic rules (``traffic.py``): a move
+    against a one-way lane costs ``highway``. Requests with constraints (S4's
+    replans) are planned for the fewest timesteps, as without it."""
 
     name = "st-astar"
+    parameters = {
+        "highway": Parameter(
+            1.0, "cost of a move against a one-way lane of the map when planning alone (1: no traffic rules)",
+            minimum=1.0,
+        ),
+    }
 
     def plan(self, grid: GridMap, request: PlanRequest, deadline: float | None) -> list[Cell] | None:
+        weight = self.params["highway"]
+        if weight > 1 and _alone(request):
+            return highway_path(grid, request.start, request.target, weight, _salt(request))
         return space_time_astar(
             grid,
             request.start,
@@ -64,6 +80,10 @@ class SpaceTimeAStar(Planner):
             allowed=None if request.region is None else box_cells(grid, request.region),
             salt=_salt(request),
         )
+
+
+def _alone(request: PlanRequest) -> bool:
+    return not request.forbidden and not request.moving and request.region is None and request.max_time is None
 
 
 def _salt(request: PlanRequest) -> int:

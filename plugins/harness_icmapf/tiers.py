@@ -1,4 +1,4 @@
-"""The S4 repair tiers, cheapest first: yield, static, dynamic, local joint.
+"""The S4 repair tiers: wait, yield, static, dynamic, local joint.
 
 A tier is a stateless object: everything it works with is passed to
 ``try_repair``, namely the ``Repair`` to make (the conflict, the agent and its
@@ -14,6 +14,8 @@ from abc import ABC, abstractmethod
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, ClassVar, Protocol
+
+import numpy as np
 
 from harness import Disclosure, Instance
 from harness.errors import HarnessError
@@ -56,7 +58,6 @@ class Told:
     across the tiers tried for it so that nothing is disclosed (and counted) twice."""
 
     conflict_cells: Disclosure | None = None  # S4.1/S4.2: the conflict cells, one IU each
-    static_rounds: list[Disclosure] = field(default_factory=list)  # S4.1: conflict cells, then cells added per round
     shown_until: dict[int, int] = field(default_factory=dict)  # S4.2: other agent -> last timestep of it shown
     subpaths: list[Disclosure] = field(default_factory=list)  # S4.2: the sub-paths shown
     hits: set[int] = field(default_factory=set)  # S4.2: agents the last candidate ran into (S4.3 may add them)
@@ -86,6 +87,10 @@ class Workspace(Protocol):
         """The last timestep re-simulation checks a candidate to."""
         ...
 
+    def standin(self, agent: int) -> Planning:
+        """The agent's planning rehearsed in the coordinator: its planner and plan, told nothing."""
+        ...
+
 
 class Tier(ABC):
     """One way of repairing a conflict; ``kind`` is the ledger kind of what it discloses."""
@@ -102,6 +107,63 @@ class Tier(ABC):
 
     def __repr__(self) -> str:
         return f"<tier {self.name}>"
+
+
+class WaitTier(Tier):
+    """S4.0a: hold position. The coordinator, which re-simulates against every
+    plan anyway, looks for a wait (1 to ``max_wait`` timesteps, at a timestep
+    from the rewind to just before the conflict, or just before arriving for an
+    agent already at its goal) after which the agent's own plan re-simulates
+    clean past the window; of those, the one leaving the fewest collisions
+    anywhere later, then the shortest. The agent is told only the conflict
+    cells, each as the other agent's state at the conflict time (one IU each),
+    and holds there: nothing else about any other agent reaches it."""
+
+    name = "wait"
+    kind = "wait"
+
+    def try_repair(self, repair: Repair, told: Told, workspace: Workspace) -> bool:
+        agent, occupancy = repair.agent, workspace.occupancy
+        plan = occupancy.paths[agent]
+        horizon = max(len(p) for p in occupancy.paths)
+        first = repair.rewind_to
+        now = len(occupancy.collisions(agent, plan, first, horizon))
+        best: tuple[tuple[int, int, int], int, int] | None = None
+        for t_w in wait_points(plan, repair):
+            for wait in range(1, workspace.settings.max_wait * repair.scale + 1):
+                candidate = held(plan, t_w, wait)
+                if not sound(workspace, agent, candidate, t_w, repair.window_end):
+                    continue
+                later = len(occupancy.collisions(agent, candidate, first, horizon + wait))
+                if later >= now:
+                    continue  # a wait must leave fewer collisions than it found: no wait after wait for one encounter
+                key = (later, wait, -t_w)
+                if best is None or key < best[0]:
+                    best = (key, t_w, wait)
+        if best is None:
+            return False
+        _, t_w, wait = best
+        other = next(a for a in repair.conflict.agents if a != agent)
+        items = [(other, r, c, repair.conflict.time) for r, c in repair.conflict.cells]
+        workspace.disclose(agent, self.kind, items)
+        workspace.commit(agent, workspace.agents[agent].yield_plan(t_w, [at(plan, t_w)], wait))
+        return True
+
+
+def wait_points(plan: list[Cell], repair: Repair) -> list[int]:
+    """Where a wait may go: the timesteps from the rewind to just before the
+    conflict at which the agent still moves on afterwards, latest first; for an
+    agent already resting at its goal, just before it arrives."""
+    rest = rest_time(plan)
+    points = [t for t in range(repair.conflict.time - 1, repair.rewind_to - 1, -1) if t < rest]
+    if not points and rest > 0:
+        points = [rest - 1]
+    return points
+
+
+def held(plan: list[Cell], t: int, wait: int) -> list[Cell]:
+    """``plan`` with the agent holding its cell at ``t`` for ``wait`` more timesteps."""
+    return plan[: t + 1] + [plan[t]] * wait + plan[t + 1 :]
 
 
 class YieldTier(Tier):
@@ -132,29 +194,44 @@ class StaticTier(Tier):
 
     When a candidate still collides inside the window, the cells it collides
     on are forbidden too (one IU each) and it replans, up to ``static_rounds``
-    times: cell-level constraints only, never a path."""
+    times: cell-level constraints only, never a path. The coordinator
+    rehearses those rounds first on a stand-in of the agent (its planner and
+    its plan, told nothing) and tells the agent only a set of cells its replan
+    re-simulates clean under, all at once; when the rounds do not get there,
+    the agent is told nothing."""
 
     name = "static"
     kind = "static-cells"
 
     def try_repair(self, repair: Repair, told: Told, workspace: Workspace) -> bool:
-        first = conflict_cells(repair, told, workspace)
-        if not told.static_rounds:
-            told.static_rounds.append(first)
-        rounds = told.static_rounds
-        known = {(r, c) for d in rounds for r, c, _ in d.cells()}
+        added = self._rehearse(repair, workspace)
+        if added is None:
+            return False
+        static = [conflict_cells(repair, told, workspace)]
+        if added:
+            static.append(workspace.disclose(repair.agent, self.kind, added))
+        return replan_window(workspace, repair, workspace.agents[repair.agent], static) is None
+
+    def _rehearse(self, repair: Repair, workspace: Workspace) -> list[Item] | None:
+        """The cells to forbid besides the conflict cells (none: those suffice),
+        or None when ``static_rounds`` rounds find no replan that re-simulates clean."""
+        standin = workspace.standin(repair.agent)
+        rounds = [draft(repair.agent, self.kind, conflict_items(repair))]
+        known = {(r, c) for r, c, _ in rounds[0].cells()}
+        added: list[Item] = []
         for _ in range(workspace.settings.static_rounds * repair.scale):
-            points = replan_window(workspace, repair, rounds)
+            points = replan_window(workspace, repair, standin, rounds, commit=False)
             if points is None:
-                return True
+                return added
             fresh = unknown_collision_cells(points, known)
             if not fresh:
-                return False
+                return None
             # Each cell to avoid until just after the collision seen there: one IU per cell.
             items = [(other, r, c, last) for (r, c), (other, last) in sorted(fresh.items())]
-            rounds.append(workspace.disclose(repair.agent, self.kind, items))
+            rounds.append(draft(repair.agent, self.kind, items))
+            added += items
             known |= set(fresh)
-        return False
+        return None
 
 
 class DynamicTier(Tier):
@@ -162,37 +239,51 @@ class DynamicTier(Tier):
 
     The first round shares the conflicting agent's sub-path; each further
     round shares the sub-paths of the agents the last candidate hit, a window
-    further ahead. Only timesteps not shared before are disclosed (and counted)."""
+    further ahead. The rounds are rehearsed on a stand-in of the agent first
+    (as in S4.1): the agent is told the conflict cells and the sub-paths of the
+    round its replan re-simulates clean in, or nothing when none does. Only
+    timesteps not shared before are disclosed (and counted)."""
 
     name = "dynamic"
     kind = "dynamic-subpath"
 
     def try_repair(self, repair: Repair, told: Told, workspace: Workspace) -> bool:
-        settings = workspace.settings
+        shares = self._rehearse(repair, told, workspace)
+        if shares is None:
+            return False
         static = conflict_cells(repair, told, workspace)
+        for items in shares:
+            told.subpaths.append(workspace.disclose(repair.agent, self.kind, items))
+            other, last = items[0][0], items[-1][3]
+            told.shown_until[other] = max(last, told.shown_until.get(other, last))
+        return replan_window(workspace, repair, workspace.agents[repair.agent], [static], told.subpaths) is None
+
+    def _rehearse(self, repair: Repair, told: Told, workspace: Workspace) -> list[list[Item]] | None:
+        """The sub-paths to share (each ``(other, row, col, t)`` items of one
+        agent), or None when ``dynamic_rounds`` rounds find no clean replan."""
+        settings, paths = workspace.settings, workspace.occupancy.paths
+        standin = workspace.standin(repair.agent)
+        static = draft(repair.agent, StaticTier.kind, conflict_items(repair))
         current = {a for a in repair.conflict.agents if a != repair.agent}
         reach = repair.window_end + settings.lookahead * repair.scale
+        shown = dict(told.shown_until)
+        shares: list[list[Item]] = []
         for _ in range(settings.dynamic_rounds * repair.scale):
             for other in sorted(current):  # only the agents in the way now
-                self._share(repair, told, workspace, other, reach)
-            points = replan_window(workspace, repair, [static], told.subpaths)
+                first = shown.get(other, repair.rewind_to - 1) + 1
+                if first <= reach:
+                    shares.append([(other, *at(paths[other], t), t) for t in range(first, reach + 1)])
+                    shown[other] = reach
+            subpaths = [*told.subpaths, *(draft(repair.agent, self.kind, items) for items in shares)]
+            points = replan_window(workspace, repair, standin, [static], subpaths, commit=False)
             if points is None:
-                return True
+                return shares
             told.hits = {other for _, _, other in points}
             if not told.hits:
-                return False  # no path at all under what it knows: more sharing will not help
+                return None  # no path at all under what it knows: more sharing will not help
             current = told.hits
             reach += settings.window * repair.scale
-        return False
-
-    def _share(self, repair: Repair, told: Told, workspace: Workspace, other: int, reach: int) -> None:
-        """Disclose ``other``'s plan up to ``reach``, from where the last share ended."""
-        first = told.shown_until.get(other, repair.rewind_to - 1) + 1
-        if first <= reach:
-            path = workspace.occupancy.paths[other]
-            items = [(other, *at(path, t), t) for t in range(first, reach + 1)]
-            told.subpaths.append(workspace.disclose(repair.agent, self.kind, items))
-            told.shown_until[other] = reach
+        return None
 
 
 @dataclass(frozen=True)
@@ -228,7 +319,6 @@ class JointTier(Tier):
         items, subpaths = self._reservations(workspace, window, end + half)
         if len(items) > settings.joint_budget * repair.scale:
             return False  # too crowded for a small local problem: nothing is disclosed
-        workspace.disclose(repair.agent, self.kind, items)
         table = ReservationTable(workspace.grid)
         reserve_subpaths(table, subpaths)
         budget = settings.joint_expansions * repair.scale
@@ -244,8 +334,14 @@ class JointTier(Tier):
             workspace.deadline,
         )
         if segments is None:
+            return False  # the search ran in the coordinator and found nothing: nothing was given to anyone
+        proposals = self._sound_proposals(workspace, window, segments)
+        if proposals is None:
             return False
-        return self._commit_if_sound(workspace, window, segments)
+        workspace.disclose(repair.agent, self.kind, items)
+        for m, proposal in proposals.items():
+            workspace.commit(m, proposal)
+        return True
 
     @staticmethod
     def _members(repair: Repair, told: Told, workspace: Workspace, half: int) -> list[int]:
@@ -304,9 +400,11 @@ class JointTier(Tier):
         return items, subpaths
 
     @staticmethod
-    def _commit_if_sound(workspace: Workspace, window: JointWindow, segments: list[list[Cell]]) -> bool:
-        """Splice each member's segment into its plan; commit them all if every
-        one re-simulates clean against everyone (the others' new plans included)."""
+    def _sound_proposals(
+        workspace: Workspace, window: JointWindow, segments: list[list[Cell]]
+    ) -> dict[int, list[Cell]] | None:
+        """Each member's segment spliced into its plan, if every one re-simulates
+        clean against everyone (the others' new plans included); else None."""
         occupancy, first = workspace.occupancy, window.first
         old = {m: occupancy.paths[m] for m in window.members}
         proposals = {}
@@ -315,22 +413,24 @@ class JointTier(Tier):
             proposals[m] = prefix + segment + ([] if back is None else old[m][back + 1 :])
         for m, proposal in proposals.items():
             occupancy.replace(m, proposal)
-        if all(
+        clean = all(
             not occupancy.clashes(m, p, first, workspace.check_end(m, p, window.last, old[m]))
             for m, p in proposals.items()
-        ):
-            for m, proposal in proposals.items():
-                workspace.commit(m, proposal)
-            return True
+        )
         for m, path in old.items():
             occupancy.replace(m, path)
-        return False
+        return proposals if clean else None
 
 
 #: Every tier, in the order the paper escalates through them.
-TIERS: tuple[Tier, ...] = (YieldTier(), StaticTier(), DynamicTier(), JointTier())
+TIERS: tuple[Tier, ...] = (WaitTier(), YieldTier(), StaticTier(), DynamicTier(), JointTier())
 #: The tier names in that order (``resolved_by_tier`` keys; figures show them so).
 TIER_ORDER: tuple[str, ...] = tuple(tier.name for tier in TIERS)
+#: The order tried by default: cheapest disclosure first. A wait or a few forbidden
+#: cells (one IU each) before an occupancy scan, a joint window only when it
+#: succeeds, and sub-paths last (they cost a window of states per agent shown).
+#: Chosen on the tuning set in BENCHMARKS.md.
+DEFAULT_TIERS: tuple[str, ...] = ("wait", "static", "yield", "joint", "dynamic")
 _BY_NAME = {tier.name: tier for tier in TIERS}
 
 
@@ -348,18 +448,22 @@ def parse_tiers(value: str) -> tuple[Tier, ...]:
 def conflict_cells(repair: Repair, told: Told, workspace: Workspace) -> Disclosure:
     """The conflict cells as one static constraint each (one IU per cell), disclosed once per conflict."""
     if told.conflict_cells is None:
-        other = next(a for a in repair.conflict.agents if a != repair.agent)
-        items = [(other, r, c, -1) for r, c in repair.conflict.cells]  # both cells of a swap
-        told.conflict_cells = workspace.disclose(repair.agent, StaticTier.kind, items)
+        told.conflict_cells = workspace.disclose(repair.agent, StaticTier.kind, conflict_items(repair))
     return told.conflict_cells
 
 
 def replan_window(
-    workspace: Workspace, repair: Repair, static: Sequence[Disclosure], dynamic: Sequence[Disclosure] = ()
+    workspace: Workspace,
+    repair: Repair,
+    planning: Planning,
+    static: Sequence[Disclosure],
+    dynamic: Sequence[Disclosure] = (),
+    commit: bool = True,
 ) -> list[Collision] | None:
-    """Replan back onto the own plan at the window's end, then (if that fails)
-    to the goal; commit the first candidate re-simulation finds sound and
-    return None, else return every collision the candidates ran into."""
+    """Ask ``planning`` (the agent, or its stand-in) to replan back onto its
+    plan at the window's end, then (if that fails) to the goal; return None at
+    the first candidate re-simulation finds sound (committing it, unless
+    ``commit`` is false), else every collision the candidates ran into."""
     agent, t0, end = repair.agent, repair.rewind_to, repair.window_end
     points: list[Collision] = []
     for to_goal in (True,) if repair.forever else (False, True):
@@ -371,15 +475,27 @@ def replan_window(
             forever=repair.forever,
             dynamic=tuple(dynamic),
         )
-        candidate = workspace.agents[agent].replan(alert, workspace.deadline)
+        candidate = planning.replan(alert, workspace.deadline)
         if candidate is None:
             continue
         found = workspace.occupancy.collisions(agent, candidate, t0, workspace.check_end(agent, candidate, end))
         if not found:
-            workspace.commit(agent, candidate)
+            if commit:
+                workspace.commit(agent, candidate)
             return None
         points += found
     return points
+
+
+def conflict_items(repair: Repair) -> list[Item]:
+    """The conflict cells as static constraints, about the other agent (both cells of a swap)."""
+    other = next(a for a in repair.conflict.agents if a != repair.agent)
+    return [(other, r, c, -1) for r, c in repair.conflict.cells]
+
+
+def draft(agent: int, kind: str, items: Sequence[Item]) -> Disclosure:
+    """A disclosure the coordinator only rehearses with (a stand-in is told it): not in the ledger."""
+    return Disclosure(agent, kind, np.asarray(items, dtype=np.int32).reshape(-1, 4))
 
 
 def unknown_collision_cells(points: list[Collision], known: set[Cell]) -> dict[Cell, tuple[int, int]]:

@@ -28,9 +28,11 @@ from harness_icmapf import agent_node, wire
 
 ros_loopback = ros.ros_loopback
 
-#: Six agents on the builtin 8x8 maze, generated with seed 28: every tier resolves a conflict (yield 1,
-#: static 2, dynamic 1, joint 1), so every request of the wire is exercised; 85 alerts, 655 IU.
-MAZE = ("maze-8-8", 6, 28)
+#: Seven agents on the builtin 8x8 maze, generated with seed 6: with every tier on, each resolves a
+#: conflict (wait 1, yield 1, static 2, dynamic 1, joint 1), so every request of the wire is exercised;
+#: S1 follows the default traffic rules; 21 alerts, 139 IU.
+MAZE = ("maze-8-8", 7, 6)
+EVERY_TIER = {"tiers": "wait,yield,static,dynamic,joint"}
 
 
 def _maze() -> Instance:
@@ -53,10 +55,10 @@ def every_tier_over_ros() -> dict[str, Any]:
     from harness_icmapf import ICMAPF
     from harness_icmapf.ros_agents import AgentNodes
 
-    instance, solver = _maze(), ICMAPF()
+    instance, solver = _maze(), ICMAPF(**EVERY_TIER)
     ledger, stats = InformationLedger(len(instance.starts)), {}
     context = SolveContext(ledger=ledger, seed=0, deadline=time.monotonic() + 120, stats=stats, time_limit=120)
-    nodes = AgentNodes(instance, "st-astar", context.deadline, spawn=True)
+    nodes = AgentNodes(instance, solver.params["planner"], context.deadline, spawn=True)
     try:
         paths, _ = solver._coordinate(instance, context, nodes.agents)
         heard = [h.to_json() for h in nodes.stop()]
@@ -161,9 +163,10 @@ def _by_kind(disclosures: list[Disclosure]) -> dict[str, int]:
 
 def test_every_tier_over_ros_plans_as_in_process_and_each_node_heard_its_ledger_share(ros_loopback: Loopback) -> None:
     got = ros_loopback.run(every_tier_over_ros, timeout=150)
-    output, ledger, stats = _solve(_maze())
+    output, ledger, stats = _solve(_maze(), **EVERY_TIER)
     assert output.status == "solved"
     assert all(n > 0 for n in got["resolved"].values()) and set(got["resolved"]) == {
+        "wait",
         "yield",
         "static",
         "dynamic",
@@ -178,8 +181,8 @@ def test_every_tier_over_ros_plans_as_in_process_and_each_node_heard_its_ledger_
         assert counted["alerts"] == len(addressed)
         assert counted["information_units"] == sum(d.information_units for d in addressed)
         assert counted["by_kind"] == _by_kind(addressed)
-    assert sum(h["information_units"] for h in heard) == ledger.information_units == 655
-    assert sum(h["alerts"] for h in heard) == len(ledger) == 85
+    assert sum(h["information_units"] for h in heard) == ledger.information_units == 139
+    assert sum(h["alerts"] for h in heard) == len(ledger) == 21
     assert got["exited"] == [0] * 6
 
 

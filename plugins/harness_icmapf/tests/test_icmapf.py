@@ -17,15 +17,32 @@ from harness.testing import Check, Solved, grid, instance, undisclosed
 from harness.testing import solve as run_solver
 from harness.validate import validate
 from harness_icmapf import ICMAPF, TIER_ORDER, TIERS
+from harness_icmapf.coordinator import StandIn
 from harness_icmapf import agent as agent_module
 from harness_icmapf.agent import Agent, AgentView
 from harness_icmapf.detect import Occupancy, detect
 from harness_icmapf.planner import SpaceTimeAStar
 from harness_icmapf.settings import Policy, Reentry, Settings
-from harness_icmapf.tiers import DynamicTier, JointTier, Repair, StaticTier, Told, YieldTier, parse_tiers
+from harness_icmapf.tiers import (
+    DEFAULT_TIERS,
+    DynamicTier,
+    JointTier,
+    Repair,
+    StaticTier,
+    Told,
+    WaitTier,
+    YieldTier,
+    parse_tiers,
+)
 
 # Defaults, and every non-default choice at once: tiers reordered without yield.
-KIT_PARAMS = [{}, {"tiers": "static,dynamic,joint", "policy": "farthest", "reenter": "after", "try_other": False}]
+KIT_PARAMS = [
+    {},
+    {"tiers": "static,dynamic,joint", "policy": "farthest", "reenter": "after", "try_other": False},
+    {"tiers": "yield,static,dynamic,joint", "planner": "st-astar"},  # the paper's order, no traffic rules
+]
+#: The paper's escalation (S4.0 to S4.3), for the tests of one tier at a time.
+PAPER = {"tiers": "yield,static,dynamic,joint"}
 
 
 @pytest.mark.harness_kit(solver=ICMAPF, params=KIT_PARAMS)
@@ -56,7 +73,7 @@ def test_yield_steps_aside_for_an_agent_passing_its_goal() -> None:
     # Agent 0 is anchored, steps into the pocket above and comes back.
     g = grid("@.@@@", ".....")
     inst = instance(g, [(1, 1), (1, 0)], [(1, 1), (1, 4)])
-    output, ledger, stats = solve(inst)
+    output, ledger, stats = solve(inst, **PAPER)
     assert output.status == "solved"
     assert dict(stats["resolved_by_tier"]) == {"yield": 1}
     assert output.paths[0][:3] == [(1, 1), (0, 1), (0, 1)] or (0, 1) in output.paths[0]
@@ -70,7 +87,7 @@ def test_static_replanning_when_yield_cannot_help() -> None:
     # cells (a few IU, no path shared) sends one agent round the bottom.
     g = grid("......", ".@@@@.", ".@@@@.", "......")
     inst = instance(g, [(0, 0), (0, 5)], [(0, 5), (0, 0)])
-    output, ledger, stats = solve(inst)
+    output, ledger, stats = solve(inst, **PAPER)
     assert output.status == "solved"
     assert dict(stats["resolved_by_tier"]) == {"static": 1}
     assert stats["attempts_by_tier"]["yield"] == 2  # both agents tried to yield first
@@ -78,7 +95,7 @@ def test_static_replanning_when_yield_cannot_help() -> None:
     assert any((1, 0) in p or (2, 0) in p or (1, 5) in p for p in output.paths)  # someone went round
 
 
-R3 = {"rewind": 3, "window": 3, "lookahead": 3}  # the window the hand counts below assume
+R3 = {"rewind": 3, "window": 3, "lookahead": 3, **PAPER}  # the window the hand counts below assume
 
 
 def corridor_swap(pocket_column: int) -> Instance:
@@ -102,7 +119,7 @@ def test_a_corridor_swap_with_the_pocket_in_the_middle_needs_joint_planning() ->
     # other cannot get out of the way in time, so every single-agent tier fails;
     # planned together, one waits a step and the other ducks in.
     inst = corridor_swap(4)
-    output, ledger, stats = solve(inst)
+    output, ledger, stats = solve(inst, **PAPER)
     assert output.status == "solved"
     assert dict(stats["resolved_by_tier"]) == {"joint": 1}
     assert stats["deferred"] == 0
@@ -195,8 +212,9 @@ def test_registered_with_its_planner() -> None:
 
 
 def test_the_tier_table_is_in_escalation_order() -> None:
-    assert TIER_ORDER == ("yield", "static", "dynamic", "joint")
-    assert [type(t) for t in TIERS] == [YieldTier, StaticTier, DynamicTier, JointTier]
+    assert TIER_ORDER == ("wait", "yield", "static", "dynamic", "joint")
+    assert [type(t) for t in TIERS] == [WaitTier, YieldTier, StaticTier, DynamicTier, JointTier]
+    assert sorted(DEFAULT_TIERS) == sorted(TIER_ORDER)
     assert tuple(t.name for t in TIERS) == TIER_ORDER
     assert len({t.kind for t in TIERS}) == len(TIERS)  # each tier's IU can be told apart in the ledger
     assert [t.name for t in TIERS if t.prefers_anchored] == ["yield"]
@@ -205,14 +223,14 @@ def test_the_tier_table_is_in_escalation_order() -> None:
 
 
 def test_the_tiers_parameter_is_parsed_into_the_table_when_the_solver_is_built() -> None:
-    assert parse_tiers(" joint, static ") == (TIERS[3], TIERS[1])
-    assert ICMAPF().settings.tiers == TIERS
+    assert parse_tiers(" joint, static ") == (TIERS[4], TIERS[2])
+    assert tuple(t.name for t in ICMAPF().settings.tiers) == DEFAULT_TIERS
     assert [t.name for t in ICMAPF(tiers="dynamic,yield").settings.tiers] == ["dynamic", "yield"]
 
 
-@pytest.mark.parametrize("value", ["yield,wait", ",", ""])
+@pytest.mark.parametrize("value", ["yield,hover", ",", ""])
 def test_an_unknown_tier_is_refused_before_any_run(value: str) -> None:
-    message = f"--param tiers={value}: tiers are yield, static, dynamic, joint"
+    message = f"--param tiers={value}: tiers are wait, yield, static, dynamic, joint"
     with pytest.raises(HarnessError, match=f"^{message}$"):
         ICMAPF(tiers=value)
 
@@ -244,7 +262,7 @@ def test_settings_are_built_by_field_name_from_the_parameters() -> None:
 
 def test_every_statistic_written_is_declared() -> None:
     inst = corridor_swap(4)  # goes all the way to the joint tier
-    stats = solve(inst).stats
+    stats = solve(inst, **PAPER).stats
     over_ros = {"alerts_heard", "iu_heard"}  # written only with transport=ros (tests/test_distributed.py)
     assert set(stats) == {s.name for s in ICMAPF.statistics} - over_ros
     assert set(stats["resolved_by_tier"]) | set(stats["attempts_by_tier"]) <= set(TIER_ORDER)
@@ -281,6 +299,10 @@ class Workspace:
         before = old if old is not None else self.occupancy.paths[agent]
         return end + max(0, len(candidate) - len(before)) + self.settings.lookahead
 
+    def standin(self, agent: int) -> Agent:
+        view = self.agents[agent].view
+        return StandIn(AgentView(self.grid, agent, view.start, view.goal, list(view.plan)), SpaceTimeAStar())
+
 
 def test_a_tier_works_from_what_it_is_passed_alone() -> None:
     assert all(vars(tier) == {} for tier in TIERS)  # no state of their own, no coordinator to reach into
@@ -294,9 +316,10 @@ def test_a_tier_works_from_what_it_is_passed_alone() -> None:
     assert StaticTier().try_repair(repair, told, workspace)
     assert workspace.committed == [0] and detect(workspace.occupancy.paths) == []
     # What the agent was told is recorded for the tiers after it: the conflict cells, disclosed once.
-    assert told.conflict_cells is not None and told.static_rounds[0] is told.conflict_cells
-    assert list(workspace.ledger) == told.static_rounds
+    assert told.conflict_cells is not None and list(workspace.ledger)[0] is told.conflict_cells
     assert told.conflict_cells.cells() == [(r, c, -1) for r, c in conflict.cells]
+    # Told all at once: the conflict cells, and at most one more disclosure of the cells the rehearsal added.
+    assert len(list(workspace.ledger)) <= 2 and {d.recipient for d in workspace.ledger} == {0}
 
 
 def test_the_dynamic_tier_reuses_the_conflict_cells_it_is_told_were_sent() -> None:
@@ -324,3 +347,155 @@ def test_the_boundary_check_names_what_was_never_disclosed() -> None:
         "agent 1: forbidden (2, 3) never disclosed",
         "agent 1: moving state ((4, 4), 5) never disclosed",
     ]
+
+
+# --- cheap repairs first, and what a repair that fails discloses (nothing) -------------------
+
+
+def test_a_crossing_is_resolved_by_one_wait_for_one_iu() -> None:
+    # Two agents cross the centre of an open 5x5 grid at the same timestep. Holding one of them
+    # a step before the centre resolves it; the agent is told the centre cell only: 1 IU.
+    inst = instance(grid(*["....."] * 5), [(2, 0), (0, 2)], [(2, 4), (4, 2)])
+    alone, _, _ = solve(inst, tiers="static")  # the plans the agents make alone, unrepaired where possible
+    output, ledger, stats = solve(inst)
+    assert output.status == "solved" and stats["initial_conflicts"] == 1
+    assert dict(stats["resolved_by_tier"]) == {"wait": 1}
+    assert by_kind(ledger) == {"wait": 1}
+    (alert,) = list(ledger)
+    assert alert.cells() == [(2, 2, 2)]  # the other agent's state at the conflict: the centre at t=2
+    waiter = alert.recipient
+    path = output.paths[waiter]
+    assert len(path) == 6  # one timestep longer than its shortest path
+    assert any(path[t] == path[t + 1] for t in range(2))  # it held its cell once before the centre
+
+
+def test_a_wait_must_leave_fewer_collisions_than_it_found() -> None:
+    # Agent 1 rests for good on the only way through: no wait of agent 0 helps, and waiting
+    # agent 1 before it arrives would leave it in the way later: the wait tier declines, and
+    # tells no one anything.
+    inst = instance(grid("@.@@@", "....."), [(1, 1), (1, 0)], [(1, 1), (1, 4)])
+    output, ledger, stats = solve(inst, tiers="wait,yield")
+    assert output.status == "solved"
+    assert stats["resolved_by_tier"]["wait"] == 0 and stats["resolved_by_tier"]["yield"] == 1
+    assert "wait" not in by_kind(ledger)
+
+
+def test_a_rehearsed_tier_that_fails_discloses_nothing() -> None:
+    # The corridor swap with the pocket in the middle defeats every single-agent repair: the
+    # coordinator finds that out on stand-ins, so neither agent is told any cell or sub-path; the
+    # joint tier (which succeeds) is the only one that discloses.
+    inst = corridor_swap(4)
+    output, ledger, stats = solve(inst, tiers="static,dynamic,joint")
+    assert output.status == "solved" and dict(stats["resolved_by_tier"]) == {"joint": 1}
+    assert stats["attempts_by_tier"]["static"] >= 1 and stats["attempts_by_tier"]["dynamic"] >= 1
+    assert set(by_kind(ledger)) == {"joint-window"}
+
+
+def test_a_joint_window_that_finds_nothing_discloses_nothing() -> None:
+    inst = corridor_swap(4)
+    output, ledger, stats = solve(inst, tiers="joint", joint_expansions=1, phases=1)
+    assert output.status == "unsolved" and stats["attempts_by_tier"]["joint"] >= 1
+    assert ledger.information_units == 0
+
+
+def test_a_static_repair_tells_its_cells_at_once_and_the_agent_replans_under_them() -> None:
+    # The ring of test_static_replanning_when_yield_cannot_help: one disclosure of the conflict
+    # cells (no failed round on the record), and the committed plan is the agent's own replan.
+    g = grid("......", ".@@@@.", ".@@@@.", "......")
+    inst = instance(g, [(0, 0), (0, 5)], [(0, 5), (0, 0)])
+    output, ledger, stats = solve(inst, tiers="static")
+    assert output.status == "solved" and dict(stats["resolved_by_tier"]) == {"static": 1}
+    told = list(ledger)
+    assert len(told) <= 2 and {d.kind for d in told} == {"static-cells"} and len({d.recipient for d in told}) == 1
+    assert sorted(told[0].cells()) == [(0, 2, -1), (0, 3, -1)]  # first the conflict cells (a swap: both)
+
+
+def test_the_conflict_book_agrees_with_detect_over_random_repairs() -> None:
+    from harness_icmapf.detect import ConflictBook
+
+    rng = random.Random(7)
+    g = grid(*["......"] * 6)
+    cells = [(r, c) for r in range(6) for c in range(6)]
+
+    def walk(start: Cell) -> list[Cell]:
+        path = [start]
+        for _ in range(rng.randint(0, 10)):
+            r, c = path[-1]
+            path.append(rng.choice([n for n in ((r, c), (r + 1, c), (r - 1, c), (r, c + 1), (r, c - 1)) if g.is_free(n)]))
+        return path
+
+    def order(c: Any) -> Any:
+        return (c.time, c.agents, c.kind, c.cells)
+
+    checked = 0
+    for _ in range(200):
+        starts = rng.sample(cells, 6)
+        paths = [walk(s) for s in starts]
+        if len({p[-1] for p in paths}) < 6:
+            continue
+        occupancy = Occupancy(paths)
+        book = ConflictBook(occupancy)
+        for _ in range(6):
+            agent = rng.randrange(6)
+            new = [starts[agent]] if rng.random() < 0.2 else walk(starts[agent])  # sometimes parked, as deferred
+            if any(p[-1] == new[-1] for a, p in enumerate(occupancy.paths) if a != agent):
+                continue  # two agents at rest on one cell: detect itself keeps one of them
+            occupancy.replace(agent, new)
+            book.changed(agent)
+            assert book.conflicts() == sorted(detect(occupancy.paths), key=order)
+            checked += 1
+    assert checked > 300
+
+
+def test_an_agent_parked_on_another_goal_does_not_hide_it_when_it_leaves() -> None:
+    # A deferred agent parked at its start may rest on another agent's goal; when it is planned
+    # again, the other agent's rest there must still be known to re-simulation.
+    occupancy = Occupancy([[(0, 0), (0, 1)], [(0, 1)]])  # agent 1 parked where agent 0 will rest
+    occupancy.replace(1, [(0, 1), (1, 1)])
+    assert occupancy.resting[(0, 1)] == (0, 1)
+    assert occupancy.clashes(1, [(1, 1), (1, 1), (0, 1)], 0, 3) == {0}
+
+
+# --- traffic rules from the map ------------------------------------------------------------
+
+
+def test_one_way_lanes_are_the_map_own_corridors_alternating() -> None:
+    from harness_icmapf.traffic import against_traffic
+
+    g = grid(*RINGS)
+    against, w = against_traffic(g), g.width
+    # Row 1 (the first row holding lanes) runs east, row 3 west: west on row 1 is against, east not.
+    assert (1 * w + 4, 1 * w + 3) in against and (1 * w + 3, 1 * w + 4) not in against
+    assert (3 * w + 3, 3 * w + 4) in against and (3 * w + 4, 3 * w + 3) not in against
+    # Entering a lane backwards from an open cell is against too; the open end areas carry no rule.
+    assert (1 * w + 7, 1 * w + 6) in against and (1 * w + 6, 1 * w + 7) not in against
+    open_cells = {r * w + c for r in (1, 2, 3) for c in (0, 1, 7, 8)}
+    assert not any(a in open_cells and b in open_cells for a, b in against)
+
+
+#: Two one-cell-wide corridors (rows 1 and 3) between two open areas two cells wide.
+RINGS = ("@@@@@@@@@", ".........", "..@@@@@..", ".........", "@@@@@@@@@")
+
+
+def test_planning_alone_under_traffic_rules_goes_round_against_a_lane() -> None:
+    # From (1,7) to (1,1): straight west along row 1 (an east lane) is 6 moves against the
+    # traffic; round by row 3 (a west lane) is 10 moves with it. Weight 3: 18 against 10, go
+    # round; weight 1.5: 9 against 10, go straight.
+    from harness_icmapf.traffic import against_traffic
+
+    g = grid(*RINGS)
+    inst = instance(g, [(1, 7)], [(1, 1)])
+    round_trip = solve(inst, planner="st-astar:highway=3")[0].paths[0]
+    straight = solve(inst, planner="st-astar:highway=1.5")[0].paths[0]
+    against = against_traffic(g)
+
+    def cost(path: list[Cell], weight: float) -> float:
+        return sum(weight if (g.index(a), g.index(b)) in against else 1.0 for a, b in zip(path, path[1:]))
+
+    assert len(straight) == 7 and all(r == 1 for r, _ in straight) and cost(straight, 1.5) == 9
+    assert any(r == 3 for r, _ in round_trip) and cost(round_trip, 3) == 10 < cost(straight, 3) == 18
+
+
+def test_the_highway_weight_is_refused_below_one() -> None:
+    with pytest.raises(HarnessError, match="^--param planner=st-astar:highway=0.5: "):
+        ICMAPF(planner="st-astar:highway=0.5")
