@@ -178,7 +178,12 @@ class YieldTier(Tier):
         radius = settings.parking_radius * repair.scale
         origin = at(workspace.occupancy.paths[agent], t0)
         nearby = nearby_agents(workspace.occupancy, workspace.grid, agent, origin, t0, radius)
-        occupied = workspace.disclose(agent, self.kind, nearby)
+        # The wait and parking cell are chosen from everyone's plans: the alert names at least the
+        # conflict cells (each the other agent's state at the conflict time), as a wait's does.
+        shown = {(r, c) for _, r, c, _ in nearby}
+        other = next(a for a in repair.conflict.agents if a != agent)
+        named = [(other, r, c, repair.conflict.time) for r, c in repair.conflict.cells if (r, c) not in shown]
+        occupied = workspace.disclose(agent, self.kind, nearby + named)
         actor = workspace.agents[agent]
         for route in actor.parking_routes(t0, occupied, radius):
             for wait in range(settings.max_wait * repair.scale + 1):

@@ -77,8 +77,9 @@ def test_yield_steps_aside_for_an_agent_passing_its_goal() -> None:
     assert output.status == "solved"
     assert dict(stats["resolved_by_tier"]) == {"yield": 1}
     assert output.paths[0][:3] == [(1, 1), (0, 1), (0, 1)] or (0, 1) in output.paths[0]
-    # It was shown agent 1 standing next to it at the rewind time: one other agent's cell.
-    assert by_kind(ledger) == {"occupancy": 1}
+    # It was shown agent 1 standing next to it at the rewind time (one other agent's cell), and the
+    # conflict cell with agent 1's state there at the conflict time: 2 IU.
+    assert by_kind(ledger) == {"occupancy": 2}
 
 
 def test_static_replanning_when_yield_cannot_help() -> None:
