@@ -68,7 +68,7 @@ class ICMAPF(Solver):
         "tiers": Parameter(",".join(DEFAULT_TIERS), f"tiers in the order tried, a subset of {','.join(TIER_ORDER)}"),
         "try_other": Parameter(True, "if every tier fails for the selected agent, try them for the other one"),
         "reenter": Parameter(
-            Reentry.AT_START.value,
+            Reentry.LAST_AFTER.value,
             "deferred agents re-enter at time 0 ('start') or once the others are done ('after')",
             choices=tuple(r.value for r in Reentry),
         ),

@@ -23,7 +23,7 @@ from harness.search import DeadlineExceeded
 from .agent import Agent, AgentView, Planning, plan_all_alone
 from .detect import Conflict, ConflictBook, Occupancy, at, rest_time
 from .settings import Policy, Reentry, Settings
-from .tiers import Item, Repair, Told, manhattan
+from .tiers import Item, Repair, Told, WaitTier, manhattan
 
 
 class StandIn(Agent):
@@ -90,14 +90,16 @@ class Coordinator:
         self.occupancy = Occupancy(paths)
         self.book = ConflictBook(self.occupancy)
         self.stats["initial_conflicts"] = len(self.book.conflicts())
-        for phase in range(1, self.settings.phases + 1):
+        # start-last-after: one more phase for agents the last one could not settle, once the others rest.
+        extra = 1 if self.settings.reenter is Reentry.LAST_AFTER else 0
+        for phase in range(1, self.settings.phases + 1 + extra):
             self.stats["phases"] = phase
-            self.scale = phase
+            self.scale = min(phase, self.settings.phases)
             self.repairs.clear()
             if phase > 1:
                 if not self.deferred:
                     break
-                self._reintroduce()
+                self._reintroduce(final=phase > self.settings.phases)
             self._resolve_all()
             if not self.deferred:
                 break
@@ -119,16 +121,62 @@ class Coordinator:
             if chosen is not None:
                 self._defer(chosen)
 
-    def _reintroduce(self) -> None:
-        """Phase 2+: deferred agents plan alone again, from time 0 or once the others are done (``reenter``)."""
-        others = [p for a, p in enumerate(self.occupancy.paths) if a not in self.deferred]
-        after = self.settings.reenter is Reentry.AFTER_OTHERS
-        begin = max((rest_time(p) for p in others), default=0) if after else 0
+    def _reintroduce(self, final: bool = False) -> None:
+        """Phase 2+: deferred agents plan alone again, from time 0, once the others
+        are done, or (``start-last-after``) from time 0 but in the last phase as
+        soon as their plans alone are clear of the settled agents, and in a
+        ``final`` phase after it once the others are done (``reenter``)."""
         deferred = sorted(self.deferred)
-        for agent, path in zip(deferred, plan_all_alone([self.agents[a] for a in deferred], begin, self.deadline)):
+        reenter, last = self.settings.reenter, self.scale == self.settings.phases
+        if reenter is Reentry.LAST_AFTER and last and not final:
+            self._reenter_when_clear(deferred)
+        else:
+            others = [p for a, p in enumerate(self.occupancy.paths) if a not in self.deferred]
+            after = reenter is Reentry.AFTER_OTHERS or final
+            begin = max((rest_time(p) for p in others), default=0) if after else 0
+            for agent, path in zip(deferred, plan_all_alone([self.agents[a] for a in deferred], begin, self.deadline)):
+                if path is not None:
+                    self._commit(agent, path, count=False)
+        self.deferred.clear()
+
+    def _reenter_when_clear(self, deferred: list[int]) -> None:
+        """Each deferred agent, in turn, starts its plan alone at the first timestep
+        from which it meets none of the settled agents (those never deferred, and
+        the ones re-entered before it): makespan spent instead of information. The
+        agent is told the state that held it back last, one IU, as a wait is."""
+        settled = set(range(len(self.agents))) - set(deferred)
+        horizon = max(len(p) for p in self.occupancy.paths)
+        for agent in deferred:
+            alone = self.agents[agent].plan_alone(0, self.deadline)
+            if alone is None:
+                continue
+            begin, held = self._clear_start(agent, alone, settled, horizon)
+            if held is not None:
+                t, (r, c), other = held
+                self._alert_time = t
+                self.disclose(agent, WaitTier.kind, [(other, r, c, t)])
+            path = self.agents[agent].plan_alone(begin, self.deadline)
             if path is not None:
                 self._commit(agent, path, count=False)
-        self.deferred.clear()
+                settled.add(agent)
+                horizon = max(horizon, len(path))
+
+    def _clear_start(
+        self, agent: int, alone: list[Cell], settled: set[int], horizon: int
+    ) -> tuple[int, tuple[int, Cell, int] | None]:
+        """The first start time (at most ``horizon``) at which ``alone`` meets no
+        settled agent on the move, and the collision that ruled out the one before (None at 0)."""
+        start, held = alone[0], None
+        rests = {a: rest_time(self.occupancy.paths[a]) for a in settled}
+        for begin in range(horizon + 1):
+            path = [start] * begin + alone
+            found = self.occupancy.collisions(agent, path, 0, len(path) + horizon)
+            # A settled agent resting for good on the way is no reason to wait: the repairs handle it.
+            hits = [(t, cell, other) for t, cell, other in found if other in settled and t < rests[other]]
+            if not hits:
+                return begin, held
+            held = hits[0]
+        return horizon, held
 
     # --- S3: control ---------------------------------------------------------------------
 

@@ -59,7 +59,8 @@ class SpaceTimeAStar(Planner):
     name = "st-astar"
     parameters = {
         "highway": Parameter(
-            1.0, "cost of a move against a one-way lane of the map when planning alone (1: no traffic rules)",
+            1.0,
+            "cost of a move against a one-way lane of the map when planning alone (1: no traffic rules)",
             minimum=1.0,
         ),
     }

@@ -21,6 +21,7 @@ from harness import Disclosure, Instance
 from harness.errors import HarnessError
 from harness.model import Cell, GridMap
 from harness.search import ReservationTable
+from harness.search.conflicts import ConflictKind
 
 from .agent import Alert, Planning
 from .detect import Conflict, Occupancy, at, rest_time
@@ -143,9 +144,7 @@ class WaitTier(Tier):
         if best is None:
             return False
         _, t_w, wait = best
-        other = next(a for a in repair.conflict.agents if a != agent)
-        items = [(other, r, c, repair.conflict.time) for r, c in repair.conflict.cells]
-        workspace.disclose(agent, self.kind, items)
+        workspace.disclose(agent, self.kind, conflict_items(repair, repair.conflict.time))
         workspace.commit(agent, workspace.agents[agent].yield_plan(t_w, [at(plan, t_w)], wait))
         return True
 
@@ -181,8 +180,7 @@ class YieldTier(Tier):
         # The wait and parking cell are chosen from everyone's plans: the alert names at least the
         # conflict cells (each the other agent's state at the conflict time), as a wait's does.
         shown = {(r, c) for _, r, c, _ in nearby}
-        other = next(a for a in repair.conflict.agents if a != agent)
-        named = [(other, r, c, repair.conflict.time) for r, c in repair.conflict.cells if (r, c) not in shown]
+        named = [item for item in conflict_items(repair, repair.conflict.time) if item[1:3] not in shown]
         occupied = workspace.disclose(agent, self.kind, nearby + named)
         actor = workspace.agents[agent]
         for route in actor.parking_routes(t0, occupied, radius):
@@ -492,10 +490,17 @@ def replan_window(
     return points
 
 
-def conflict_items(repair: Repair) -> list[Item]:
-    """The conflict cells as static constraints, about the other agent (both cells of a swap)."""
-    other = next(a for a in repair.conflict.agents if a != repair.agent)
-    return [(other, r, c, -1) for r, c in repair.conflict.cells]
+def conflict_items(repair: Repair, t: int = -1) -> list[Item]:
+    """The conflict cell as a constraint about the other agent (stamped ``t``):
+    for a swap, the cell the agent was about to move into, where the other
+    agent is at the conflict time (a replan that then waits into the other's
+    way is caught by re-simulation, and its cell added)."""
+    conflict, agent = repair.conflict, repair.agent
+    other = next(a for a in conflict.agents if a != agent)
+    if conflict.kind is ConflictKind.EDGE:
+        into = conflict.cells[1] if agent == conflict.agents[1] else conflict.cells[0]
+        return [(other, *into, t)]
+    return [(other, r, c, t) for r, c in conflict.cells]
 
 
 def draft(agent: int, kind: str, items: Sequence[Item]) -> Disclosure:

@@ -17,9 +17,9 @@ from harness.testing import Check, Solved, grid, instance, undisclosed
 from harness.testing import solve as run_solver
 from harness.validate import validate
 from harness_icmapf import ICMAPF, TIER_ORDER, TIERS
-from harness_icmapf.coordinator import StandIn
 from harness_icmapf import agent as agent_module
 from harness_icmapf.agent import Agent, AgentView
+from harness_icmapf.coordinator import StandIn
 from harness_icmapf.detect import Occupancy, detect
 from harness_icmapf.planner import SpaceTimeAStar
 from harness_icmapf.settings import Policy, Reentry, Settings
@@ -138,8 +138,13 @@ def test_a_deadlock_is_broken_by_deferral() -> None:
     output, ledger, stats = solve(inst)
     assert output.status == "solved"
     assert stats["deferred"] == 1 and stats["phases"] == 2
-    single, _, single_stats = solve(inst, phases=1)
+    single, _, single_stats = solve(inst, phases=1, reenter="start")
     assert single.status == "unsolved" and single_stats["deferred"] == 1
+    # start-last-after (the default) adds a final phase for what the last one could not settle,
+    # re-entered once the others rest: makespan spent instead of information.
+    late, _, late_stats = solve(inst, phases=1)
+    assert late.status == "solved" and late_stats["phases"] == 2
+    assert len(late.paths[0]) > len(output.paths[0])
 
 
 def test_iu_counted_by_hand_on_the_corridor_swap() -> None:
@@ -318,7 +323,9 @@ def test_a_tier_works_from_what_it_is_passed_alone() -> None:
     assert workspace.committed == [0] and detect(workspace.occupancy.paths) == []
     # What the agent was told is recorded for the tiers after it: the conflict cells, disclosed once.
     assert told.conflict_cells is not None and list(workspace.ledger)[0] is told.conflict_cells
-    assert told.conflict_cells.cells() == [(r, c, -1) for r, c in conflict.cells]
+    # A swap: the one cell agent 0 was about to move into, where agent 1 is then (1 IU).
+    assert conflict.kind == "edge" and told.conflict_cells.information_units == 1
+    assert told.conflict_cells.cells()[0][:2] in conflict.cells
     # Told all at once: the conflict cells, and at most one more disclosure of the cells the rehearsal added.
     assert len(list(workspace.ledger)) <= 2 and {d.recipient for d in workspace.ledger} == {0}
 
@@ -408,7 +415,8 @@ def test_a_static_repair_tells_its_cells_at_once_and_the_agent_replans_under_the
     assert output.status == "solved" and dict(stats["resolved_by_tier"]) == {"static": 1}
     told = list(ledger)
     assert len(told) <= 2 and {d.kind for d in told} == {"static-cells"} and len({d.recipient for d in told}) == 1
-    assert sorted(told[0].cells()) == [(0, 2, -1), (0, 3, -1)]  # first the conflict cells (a swap: both)
+    # First the conflict cell: of a swap, the cell the agent was about to move into.
+    assert told[0].information_units == 1 and told[0].cells()[0][:2] in {(0, 2), (0, 3)}
 
 
 def test_the_conflict_book_agrees_with_detect_over_random_repairs() -> None:
@@ -422,7 +430,8 @@ def test_the_conflict_book_agrees_with_detect_over_random_repairs() -> None:
         path = [start]
         for _ in range(rng.randint(0, 10)):
             r, c = path[-1]
-            path.append(rng.choice([n for n in ((r, c), (r + 1, c), (r - 1, c), (r, c + 1), (r, c - 1)) if g.is_free(n)]))
+            near = [n for n in ((r, c), (r + 1, c), (r - 1, c), (r, c + 1), (r, c - 1)) if g.is_free(n)]
+            path.append(rng.choice(near))
         return path
 
     def order(c: Any) -> Any:
