@@ -1,6 +1,12 @@
 """IC-MAPF against the paper's own per-agent-count results.
 
     python benchmarks/bench_icmapf.py [--maps random-32-32-20,...] [--scens 1:5] [--time-limit 60]
+    python benchmarks/bench_icmapf.py --results results/paper-icmapf.db
+
+The second form runs nothing: it reads a sweep's results (the paper protocol,
+``experiments/paper-icmapf.toml``: 20 instances per row) and prints each row's
+SR, mean MS, mean / median / 90th-percentile IU and runtime beside the paper's
+numbers, with the target misses.
 
 Runs through the harness itself (isolated child per run, validated, stored in
 ``results/bench-icmapf.db``, so an interrupted benchmark resumes), on random
@@ -46,7 +52,11 @@ def main() -> None:
     parser.add_argument("--agents", help="restrict agent counts, e.g. 10:50:10")
     parser.add_argument("--time-limit", type=float, default=60.0)
     parser.add_argument("--out", default="results/bench-icmapf.db")
+    parser.add_argument("--results", help="read this results file (a sweep's) instead of running")
     args = parser.parse_args()
+    if args.results:
+        print(from_results(args.results))
+        return
     limit_threads()
     dataset = plugins.DATASETS.get("movingai")(notify=lambda line: print(line, file=sys.stderr))
     solver = plugins.SOLVERS.get("icmapf")
@@ -70,19 +80,41 @@ def main() -> None:
     print("\n".join(lines))
 
 
+def from_results(path: str) -> str:
+    """The protocol table of a results file: one row per (map, agents) of ``PAPER`` it holds."""
+    with ResultStore(path, readonly=True) as store:
+        runs = [r for r in store.runs() if r["solver"] == "icmapf"]
+    lines = [
+        "| map | agents | runs | SR % (paper) | MS (paper) | IU mean (paper) | IU median / p90 |"
+        " runtime s: median / p90 / max | target misses |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    for map_name, rows in PAPER.items():
+        for agents, paper in rows.items():
+            mine = [r for r in runs if r["map"] == map_name and r["agents"] == agents]
+            if mine:
+                lines.append(_row(map_name, agents, paper, mine, spread=True))
+    return "\n".join(lines)
+
+
+def _percentile(values: list[float], q: float) -> float:
+    ordered = sorted(values)
+    return ordered[min(len(ordered) - 1, int(q * len(ordered)))]
+
+
 def _progress(kind: str, instance, row) -> None:  # type: ignore[no-untyped-def]
     if kind == "finished":
         print(f"  {instance.provenance.label}: {row['status']} in {row['runtime_s']:.1f} s, IU {row['information_units']}",
               file=sys.stderr, flush=True)  # fmt: skip
 
 
-def _row(map_name: str, agents: int, paper: tuple, rows: list) -> str:  # type: ignore[type-arg]
+def _row(map_name: str, agents: int, paper: tuple, rows: list, spread: bool = False) -> str:  # type: ignore[type-arg]
     solved = [r for r in rows if r["status"] == "solved"]
     sr = 100.0 * len(solved) / len(rows)
     ms = statistics.mean(r["makespan"] for r in solved) if solved else None
     iu = statistics.mean(r["information_units"] for r in solved) if solved else None
     times = sorted(r["runtime_s"] for r in rows)
-    p90 = times[min(len(times) - 1, int(0.9 * len(times)))]
+    p90 = _percentile(times, 0.9)
     p_sr, p_ms, p_iu = paper
     target_sr = BEST_AT_128[map_name] if agents == 128 else p_sr
     misses = []
@@ -98,8 +130,15 @@ def _row(map_name: str, agents: int, paper: tuple, rows: list) -> str:  # type: 
     def fmt(v: float | None, d: int = 1) -> str:
         return "-" if v is None else f"{v:.{d}f}"
 
+    runtime = f"{statistics.median(times):.2f} / {p90:.2f} / {times[-1]:.2f}"
+    missed = ", ".join(misses) or "none"
+    if spread:
+        ius = [r["information_units"] for r in solved]
+        tail = f"{statistics.median(ius):.1f} / {_percentile(ius, 0.9):.1f}" if ius else "-"
+        return (f"| {map_name} | {agents} | {len(rows)} | {sr:.0f} ({p_sr}) | {fmt(ms)} ({fmt(p_ms)}) | "
+                f"{fmt(iu)} ({fmt(p_iu)}) | {tail} | {runtime} | {missed} |")  # fmt: skip
     return (f"| {map_name} | {agents} | {sr:.0f} ({p_sr}) | {fmt(ms)} ({fmt(p_ms)}) | {fmt(iu)} ({fmt(p_iu)}) | "
-            f"{statistics.median(times):.2f} / {p90:.2f} / {times[-1]:.2f} | {', '.join(misses) or 'none'} |")  # fmt: skip
+            f"{runtime} | {missed} |")  # fmt: skip
 
 
 if __name__ == "__main__":

@@ -111,13 +111,12 @@ class Coordinator:
         while True:
             if time.monotonic() > self.deadline:
                 raise DeadlineExceeded
-            conflicts = self.book.conflicts()
-            if not conflicts:
+            conflict = self.book.earliest()
+            if conflict is None:
                 return
             self.stats["iterations"] += 1
-            conflict = conflicts[0]
             self._alert_time = conflict.time
-            chosen = self._resolve(conflict, conflicts)
+            chosen = self._resolve(conflict)
             if chosen is not None:
                 self._defer(chosen)
 
@@ -170,22 +169,22 @@ class Coordinator:
         rests = {a: rest_time(self.occupancy.paths[a]) for a in settled}
         for begin in range(horizon + 1):
             path = [start] * begin + alone
-            found = self.occupancy.collisions(agent, path, 0, len(path) + horizon)
+            found = self.occupancy.iter_collisions(agent, path, 0, len(path) + horizon)
             # A settled agent resting for good on the way is no reason to wait: the repairs handle it.
-            hits = [(t, cell, other) for t, cell, other in found if other in settled and t < rests[other]]
-            if not hits:
+            hit = next((h for h in found if h[2] in settled and h[0] < rests[h[2]]), None)
+            if hit is None:
                 return begin, held
-            held = hits[0]
+            held = hit
         return horizon, held
 
     # --- S3: control ---------------------------------------------------------------------
 
-    def _resolve(self, conflict: Conflict, conflicts: list[Conflict]) -> int | None:
+    def _resolve(self, conflict: Conflict) -> int | None:
         """Try the tiers; ``None`` when resolved, else the agent to defer."""
         movable = [a for a in conflict.agents if a not in self.deferred]
         if not movable:
             return conflict.agents[0]
-        chosen = self._select(movable, conflicts, conflict)
+        chosen = self._select(movable, conflict)
         order = [chosen] + ([a for a in movable if a != chosen] if self.settings.try_other else [])
         order = [a for a in order if self.repairs[a] < self.settings.repairs_per_agent * self.scale]
         told: dict[int, Told] = {}
@@ -205,7 +204,7 @@ class Coordinator:
                     return None
         return chosen
 
-    def _select(self, movable: list[int], conflicts: list[Conflict], conflict: Conflict) -> int:
+    def _select(self, movable: list[int], conflict: Conflict) -> int:
         if len(movable) == 1:
             return movable[0]
         policy = self.settings.policy
@@ -215,8 +214,7 @@ class Coordinator:
             t0 = self._rewind(conflict.time)
             goals = self.instance.goals
             return max(movable, key=lambda a: (manhattan(at(self.occupancy.paths[a], t0), goals[a]), -a))
-        involvement = Counter(a for c in conflicts for a in c.agents)
-        return min(movable, key=lambda a: (involvement[a], a))  # fewest future collisions
+        return min(movable, key=lambda a: (self.book.involvement(a), a))  # fewest future collisions
 
     def _anchored(self, agent: int, t: int) -> bool:
         """Parked at its start so far, or arrived and waiting at its goal."""

@@ -4,7 +4,7 @@ agents never see it."""
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 
 from harness.model import Cell
 from harness.search.conflicts import Conflict, ConflictKind, at, detect, rest_time
@@ -44,6 +44,10 @@ class Occupancy:
         self._all_resting[path[-1]].pop(agent, None)
         self._set_resting(path[-1])
 
+    def resting_at(self, cell: Cell) -> dict[int, int]:
+        """Every agent at rest on ``cell``, with the time it came to rest."""
+        return self._all_resting.get(cell, {})
+
     def _set_resting(self, cell: Cell) -> None:
         there = self._all_resting.get(cell)
         if there:
@@ -64,21 +68,28 @@ class Occupancy:
     def collisions(self, agent: int, path: Sequence[Cell], first: int, last: int) -> list[tuple[int, Cell, int]]:
         """``(t, cell, other)`` for every collision of ``path`` in ``first..last``
         (for a swap, the cell ``path`` moves into)."""
-        found: list[tuple[int, Cell, int]] = []
+        return list(self.iter_collisions(agent, path, first, last))
+
+    def collides(self, agent: int, path: Sequence[Cell], first: int, last: int) -> bool:
+        """Whether ``path`` collides at all in ``first..last`` (stops at the first collision)."""
+        return next(self.iter_collisions(agent, path, first, last), None) is not None
+
+    def iter_collisions(self, agent: int, path: Sequence[Cell], first: int, last: int) -> Iterator[tuple[int, Cell, int]]:
+        """The collisions of ``collisions``, one at a time, in time order."""
         rest = rest_time(path)
+        cells, moves, resting = self.cells, self.moves, self.resting
         for t in range(first, last + 1):
-            cell = at(path, t)
-            for other in self.cells.get((cell, t), ()):
+            cell = path[t] if t < len(path) else path[-1]
+            for other in cells.get((cell, t), ()):
                 if other != agent:
-                    found.append((t, cell, other))
-            parked = self.resting.get(cell)
+                    yield (t, cell, other)
+            parked = resting.get(cell)
             if parked is not None and parked[0] != agent and t >= parked[1]:
-                found.append((t, cell, parked[0]))
+                yield (t, cell, parked[0])
             if t < rest and path[t + 1] != cell:
-                for other in self.moves.get((t, path[t + 1], cell), ()):
+                for other in moves.get((t, path[t + 1], cell), ()):
                     if other != agent:
-                        found.append((t, path[t + 1], other))
-        return found
+                        yield (t, path[t + 1], other)
 
 
 class ConflictBook:
@@ -91,7 +102,8 @@ class ConflictBook:
     def __init__(self, occupancy: Occupancy) -> None:
         self.occupancy = occupancy
         self.of: dict[int, set[Conflict]] = {a: set() for a in range(len(occupancy.paths))}
-        for conflict in detect(occupancy.paths):
+        self.every: set[Conflict] = set(detect(occupancy.paths))
+        for conflict in self.every:
             for a in conflict.agents:
                 self.of[a].add(conflict)
         self.dirty: set[int] = set()
@@ -101,19 +113,38 @@ class ConflictBook:
         self.dirty.add(agent)
 
     def conflicts(self) -> list[Conflict]:
+        """Every conflict, in order."""
+        self._refresh()
+        return sorted(self.every, key=_order)
+
+    def earliest(self) -> Conflict | None:
+        """The first conflict in that order, None when there is none."""
+        self._refresh()
+        return min(self.every, key=_order, default=None)
+
+    def involvement(self, agent: int) -> int:
+        """How many conflicts ``agent`` is in (S3's fewest-future-collisions count)."""
+        self._refresh()
+        return len(self.of[agent])
+
+    def _refresh(self) -> None:
         for agent in self.dirty:
             for conflict in self.of[agent]:
+                self.every.discard(conflict)
                 for a in conflict.agents:
                     if a != agent:
                         self.of[a].discard(conflict)
             self.of[agent] = set()
         for agent in self.dirty:
             for conflict in conflicts_of(self.occupancy, agent):
+                self.every.add(conflict)
                 for a in conflict.agents:
                     self.of[a].add(conflict)
         self.dirty.clear()
-        every = set().union(*self.of.values()) if self.of else set()
-        return sorted(every, key=lambda c: (c.time, c.agents, c.kind, c.cells))
+
+
+def _order(c: Conflict) -> tuple[int, tuple[int, int], str, tuple[Cell, ...]]:
+    return (c.time, c.agents, c.kind, c.cells)
 
 
 def conflicts_of(occupancy: Occupancy, agent: int) -> set[Conflict]:

@@ -387,12 +387,11 @@ class JointTier(Tier):
     ) -> tuple[list[Item], list[tuple[tuple[Cell, int], ...]]]:
         """What the joint planner is given, as ledger items, and the other agents'
         states inside the region up to ``limit`` as sub-paths to reserve."""
-        grid = workspace.grid
+        grid, occupancy = workspace.grid, workspace.occupancy
         items: list[Item] = []
         subpaths: list[tuple[tuple[Cell, int], ...]] = []
-        for other, path in enumerate(workspace.occupancy.paths):
-            if other in window.members:
-                continue
+        for other in JointTier._in_region(occupancy, grid, window, limit):
+            path = occupancy.paths[other]
             inside = tuple(
                 (cell, t) for t in range(window.first, limit + 1) if grid.index(cell := at(path, t)) in window.allowed
             )
@@ -401,6 +400,18 @@ class JointTier(Tier):
         for m, s, g in zip(window.members[1:], window.starts[1:], window.targets[1:]):
             items += [(m, s[0], s[1], window.first), (m, g[0], g[1], window.last)]
         return items, subpaths
+
+    @staticmethod
+    def _in_region(occupancy: Occupancy, grid: GridMap, window: JointWindow, limit: int) -> list[int]:
+        """The non-members inside the window's region at some timestep up to ``limit``, in index
+        order: found through the occupancy index rather than by walking every plan."""
+        found: set[int] = set()
+        cells = [grid.cell(index) for index in window.allowed]
+        for cell in cells:
+            found.update(a for a, rest in occupancy.resting_at(cell).items() if rest <= limit)
+            for t in range(window.first, limit + 1):
+                found.update(occupancy.cells.get((cell, t), ()))
+        return sorted(found - set(window.members))
 
     @staticmethod
     def _sound_proposals(
@@ -417,7 +428,7 @@ class JointTier(Tier):
         for m, proposal in proposals.items():
             occupancy.replace(m, proposal)
         clean = all(
-            not occupancy.clashes(m, p, first, workspace.check_end(m, p, window.last, old[m]))
+            not occupancy.collides(m, p, first, workspace.check_end(m, p, window.last, old[m]))
             for m, p in proposals.items()
         )
         for m, path in old.items():
@@ -520,7 +531,7 @@ def unknown_collision_cells(points: list[Collision], known: set[Cell]) -> dict[C
 
 def sound(workspace: Workspace, agent: int, candidate: list[Cell], t0: int, end: int) -> bool:
     """Re-simulation finds no collision from ``t0`` to past the window."""
-    return not workspace.occupancy.clashes(agent, candidate, t0, workspace.check_end(agent, candidate, end))
+    return not workspace.occupancy.collides(agent, candidate, t0, workspace.check_end(agent, candidate, end))
 
 
 def nearby_agents(occupancy: Occupancy, grid: GridMap, agent: int, origin: Cell, t: int, radius: int) -> list[Item]:

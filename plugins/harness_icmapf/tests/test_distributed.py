@@ -30,7 +30,7 @@ ros_loopback = ros.ros_loopback
 
 #: Seven agents on the builtin 8x8 maze, generated with seed 6: with every tier on, each resolves a
 #: conflict (wait 1, yield 1, static 2, dynamic 1, joint 1), so every request of the wire is exercised;
-#: S1 follows the default traffic rules; 21 alerts, 139 IU.
+#: S1 follows the default traffic rules; 21 alerts, 150 IU.
 MAZE = ("maze-8-8", 7, 6)
 EVERY_TIER = {"tiers": "wait,yield,static,dynamic,joint"}
 
@@ -175,15 +175,15 @@ def test_every_tier_over_ros_plans_as_in_process_and_each_node_heard_its_ledger_
     assert got["paths"] == [[list(c) for c in p] for p in output.paths]
     assert got["ledger"] == _record(ledger)  # the same disclosures, in the same order, to the same agents
     heard = got["heard"]
-    assert len(heard) == 6
+    assert len(heard) == 7
     for agent, counted in enumerate(heard):
         addressed = ledger.addressed_to(agent)
         assert counted["alerts"] == len(addressed)
         assert counted["information_units"] == sum(d.information_units for d in addressed)
         assert counted["by_kind"] == _by_kind(addressed)
-    assert sum(h["information_units"] for h in heard) == ledger.information_units == 139
+    assert sum(h["information_units"] for h in heard) == ledger.information_units == 150
     assert sum(h["alerts"] for h in heard) == len(ledger) == 21
-    assert got["exited"] == [0] * 6
+    assert got["exited"] == [0] * 7
 
 
 def test_agent_nodes_started_on_the_robots_serve_run_after_run(ros_loopback: Loopback) -> None:
