@@ -20,7 +20,7 @@ KIND_MEANINGS = {
     "static-cells": "cells to keep off, without times (IC-MAPF's static tier)",
     "dynamic-subpath": "part of another agent's path: cells at timesteps (IC-MAPF's dynamic tier)",
     "occupancy": "where nearby agents are, to step aside from (IC-MAPF's yield tier)",
-    "wait": "the conflict cells a wait is ordered for: each another agent's state at the conflict time (IC-MAPF's wait tier)",
+    "wait": "the conflict cell a wait is ordered for: another agent's state at the conflict (IC-MAPF's wait tier)",
     "joint-window": "other agents' reservations inside a short window planned jointly (IC-MAPF's joint tier)",
     "reservation": "earlier agents' whole paths, planned around in order (prioritized planning)",
     "constraint": "the cells and timesteps of the constraints on the recipient (CBS)",

@@ -192,6 +192,13 @@ class Coordinator:
         rewind_to, window_end = self._rewind(conflict.time), self._window_end(conflict.time)
         for tier in self.settings.tiers:  # a tier for both agents before the next, costlier tier
             tried: set[int] = set()
+            if tier.chooses_agent and order:  # one call weighs every agent that may act
+                self.attempts[tier.name] += 1
+                repair = Repair(order[0], conflict, self.scale, rewind_to, window_end, tuple(order))
+                if tier.try_repair(repair, told.setdefault(order[0], Told()), self):
+                    self.resolved[tier.name] += 1
+                    return None
+                continue
             for agent in order:
                 actor = anchored[0] if tier.prefers_anchored and anchored and agent == chosen else agent
                 if actor in tried:

@@ -4,6 +4,8 @@ agents never see it."""
 
 from __future__ import annotations
 
+import heapq
+import itertools
 from collections.abc import Iterator, Sequence
 
 from harness.model import Cell
@@ -74,7 +76,9 @@ class Occupancy:
         """Whether ``path`` collides at all in ``first..last`` (stops at the first collision)."""
         return next(self.iter_collisions(agent, path, first, last), None) is not None
 
-    def iter_collisions(self, agent: int, path: Sequence[Cell], first: int, last: int) -> Iterator[tuple[int, Cell, int]]:
+    def iter_collisions(
+        self, agent: int, path: Sequence[Cell], first: int, last: int
+    ) -> Iterator[tuple[int, Cell, int]]:
         """The collisions of ``collisions``, one at a time, in time order."""
         rest = rest_time(path)
         cells, moves, resting = self.cells, self.moves, self.resting
@@ -107,6 +111,10 @@ class ConflictBook:
             for a in conflict.agents:
                 self.of[a].add(conflict)
         self.dirty: set[int] = set()
+        # Every conflict ever added, by order; ones no longer in ``every`` are skipped when they surface.
+        self._pushed = itertools.count()  # ties (a conflict gone and back) never compare conflicts
+        self._heap = [(_order(c), next(self._pushed), c) for c in self.every]
+        heapq.heapify(self._heap)
 
     def changed(self, agent: int) -> None:
         """``agent``'s plan was replaced in the occupancy."""
@@ -120,7 +128,10 @@ class ConflictBook:
     def earliest(self) -> Conflict | None:
         """The first conflict in that order, None when there is none."""
         self._refresh()
-        return min(self.every, key=_order, default=None)
+        heap = self._heap
+        while heap and heap[0][2] not in self.every:
+            heapq.heappop(heap)
+        return heap[0][2] if heap else None
 
     def involvement(self, agent: int) -> int:
         """How many conflicts ``agent`` is in (S3's fewest-future-collisions count)."""
@@ -137,6 +148,8 @@ class ConflictBook:
             self.of[agent] = set()
         for agent in self.dirty:
             for conflict in conflicts_of(self.occupancy, agent):
+                if conflict not in self.every:
+                    heapq.heappush(self._heap, (_order(conflict), next(self._pushed), conflict))
                 self.every.add(conflict)
                 for a in conflict.agents:
                     self.of[a].add(conflict)

@@ -46,6 +46,8 @@ class Repair:
     scale: int
     rewind_to: int
     window_end: int
+    #: For a tier that ``chooses_agent``: every agent that may act, ``agent`` first.
+    actors: tuple[int, ...] = ()
 
     @property
     def forever(self) -> bool:
@@ -100,6 +102,8 @@ class Tier(ABC):
     kind: ClassVar[str]
     #: Tried for an anchored agent (parked at its start, or at its goal) in place of the selected one.
     prefers_anchored: ClassVar[bool] = False
+    #: Tried once per conflict, choosing among ``Repair.actors`` itself (instead of once per agent).
+    chooses_agent: ClassVar[bool] = False
 
     @abstractmethod
     def try_repair(self, repair: Repair, told: Told, workspace: Workspace) -> bool:
@@ -114,17 +118,36 @@ class WaitTier(Tier):
     """S4.0a: hold position. The coordinator, which re-simulates against every
     plan anyway, looks for a wait (1 to ``max_wait`` timesteps, at a timestep
     from the rewind to just before the conflict, or just before arriving for an
-    agent already at its goal) after which the agent's own plan re-simulates
-    clean past the window; of those, the one leaving the fewest collisions
-    anywhere later, then the shortest. The agent is told only the conflict
-    cells, each as the other agent's state at the conflict time (one IU each),
-    and holds there: nothing else about any other agent reaches it."""
+    agent already at its goal) after which an agent's own plan re-simulates
+    clean past the window and meets fewer agents anywhere later than before;
+    of every such wait of either conflicting agent, the one leaving the fewest
+    collisions later, then the shortest plan, then the shortest wait. The agent
+    is told only the conflict cell, as the other agent's state at the conflict
+    time (one IU), and holds there: nothing else about any other agent reaches it."""
 
     name = "wait"
     kind = "wait"
+    chooses_agent = True
 
     def try_repair(self, repair: Repair, told: Told, workspace: Workspace) -> bool:
-        agent, occupancy = repair.agent, workspace.occupancy
+        best: tuple[tuple[int, int, int], int, int, int] | None = None
+        for agent in repair.actors or (repair.agent,):
+            found = self._best_wait(repair, agent, workspace)
+            if found is not None and (best is None or found[0] < best[0]):
+                best = (found[0], agent, found[1], found[2])
+        if best is None:
+            return False
+        _, agent, t_w, wait = best
+        acting = Repair(agent, repair.conflict, repair.scale, repair.rewind_to, repair.window_end)
+        plan = workspace.occupancy.paths[agent]
+        workspace.disclose(agent, self.kind, conflict_items(acting, repair.conflict.time))
+        workspace.commit(agent, workspace.agents[agent].yield_plan(t_w, [at(plan, t_w)], wait))
+        return True
+
+    @staticmethod
+    def _best_wait(repair: Repair, agent: int, workspace: Workspace) -> tuple[tuple[int, int, int], int, int] | None:
+        """``(key, timestep, wait)`` of ``agent``'s best wait, None if none will do."""
+        occupancy = workspace.occupancy
         plan = occupancy.paths[agent]
         horizon = max(len(p) for p in occupancy.paths)
         first = repair.rewind_to
@@ -138,15 +161,10 @@ class WaitTier(Tier):
                 later = len(occupancy.collisions(agent, candidate, first, horizon + wait))
                 if later >= now:
                     continue  # a wait must leave fewer collisions than it found: no wait after wait for one encounter
-                key = (later, wait, -t_w)
+                key = (later, len(candidate), wait)
                 if best is None or key < best[0]:
                     best = (key, t_w, wait)
-        if best is None:
-            return False
-        _, t_w, wait = best
-        workspace.disclose(agent, self.kind, conflict_items(repair, repair.conflict.time))
-        workspace.commit(agent, workspace.agents[agent].yield_plan(t_w, [at(plan, t_w)], wait))
-        return True
+        return best
 
 
 def wait_points(plan: list[Cell], repair: Repair) -> list[int]:
@@ -205,27 +223,42 @@ class StaticTier(Tier):
 
     name = "static"
     kind = "static-cells"
+    chooses_agent = True
 
     def try_repair(self, repair: Repair, told: Told, workspace: Workspace) -> bool:
-        added = self._rehearse(repair, workspace)
-        if added is None:
+        """Rehearsed for each agent that may act; the one told fewest cells acts
+        (then the one whose plan grows least: makespan spent where it costs least)."""
+        best: tuple[tuple[bool, int, int], Repair, list[Item]] | None = None
+        makespan = max(len(p) for p in workspace.occupancy.paths)
+        for agent in repair.actors or (repair.agent,):
+            acting = Repair(agent, repair.conflict, repair.scale, repair.rewind_to, repair.window_end)
+            found = self._rehearse(acting, workspace)
+            if found is not None:
+                added, length = found
+                key = (length > makespan, len(added) + len(conflict_items(acting)), length)
+                if best is None or key < best[0]:
+                    best = (key, acting, added)
+        if best is None:
             return False
-        static = [conflict_cells(repair, told, workspace)]
+        _, acting, added = best
+        told = told if acting.agent == repair.agent else Told()
+        static = [conflict_cells(acting, told, workspace)]
         if added:
-            static.append(workspace.disclose(repair.agent, self.kind, added))
-        return replan_window(workspace, repair, workspace.agents[repair.agent], static) is None
+            static.append(workspace.disclose(acting.agent, self.kind, added))
+        return replan_window(workspace, acting, workspace.agents[acting.agent], static) is None
 
-    def _rehearse(self, repair: Repair, workspace: Workspace) -> list[Item] | None:
-        """The cells to forbid besides the conflict cells (none: those suffice),
-        or None when ``static_rounds`` rounds find no replan that re-simulates clean."""
+    def _rehearse(self, repair: Repair, workspace: Workspace) -> tuple[list[Item], int] | None:
+        """The cells to forbid besides the conflict cells (none: those suffice) and
+        the length of the plan they give, or None when ``static_rounds`` rounds
+        find no replan that re-simulates clean."""
         standin = workspace.standin(repair.agent)
         rounds = [draft(repair.agent, self.kind, conflict_items(repair))]
         known = {(r, c) for r, c, _ in rounds[0].cells()}
         added: list[Item] = []
         for _ in range(workspace.settings.static_rounds * repair.scale):
-            points = replan_window(workspace, repair, standin, rounds, commit=False)
-            if points is None:
-                return added
+            clean, points = try_window(workspace, repair, standin, rounds)
+            if clean is not None:
+                return added, len(clean)
             fresh = unknown_collision_cells(points, known)
             if not fresh:
                 return None
@@ -478,6 +511,22 @@ def replan_window(
     plan at the window's end, then (if that fails) to the goal; return None at
     the first candidate re-simulation finds sound (committing it, unless
     ``commit`` is false), else every collision the candidates ran into."""
+    clean, points = try_window(workspace, repair, planning, static, dynamic)
+    if clean is None:
+        return points
+    if commit:
+        workspace.commit(repair.agent, clean)
+    return None
+
+
+def try_window(
+    workspace: Workspace,
+    repair: Repair,
+    planning: Planning,
+    static: Sequence[Disclosure],
+    dynamic: Sequence[Disclosure] = (),
+) -> tuple[list[Cell] | None, list[Collision]]:
+    """``replan_window``'s candidates: the first sound one (or None) and the collisions of those before it."""
     agent, t0, end = repair.agent, repair.rewind_to, repair.window_end
     points: list[Collision] = []
     for to_goal in (True,) if repair.forever else (False, True):
@@ -494,11 +543,9 @@ def replan_window(
             continue
         found = workspace.occupancy.collisions(agent, candidate, t0, workspace.check_end(agent, candidate, end))
         if not found:
-            if commit:
-                workspace.commit(agent, candidate)
-            return None
+            return candidate, points
         points += found
-    return points
+    return None, points
 
 
 def conflict_items(repair: Repair, t: int = -1) -> list[Item]:

@@ -452,7 +452,10 @@ def test_the_conflict_book_agrees_with_detect_over_random_repairs() -> None:
                 continue  # two agents at rest on one cell: detect itself keeps one of them
             occupancy.replace(agent, new)
             book.changed(agent)
-            assert book.conflicts() == sorted(detect(occupancy.paths), key=order)
+            expected = sorted(detect(occupancy.paths), key=order)
+            assert book.conflicts() == expected
+            assert book.earliest() == (expected[0] if expected else None)
+            assert [book.involvement(a) for a in range(6)] == [sum(a in c.agents for c in expected) for a in range(6)]
             checked += 1
     assert checked > 300
 
