@@ -153,8 +153,9 @@ class WaitTier(Tier):
         first = repair.rewind_to
         now = len(occupancy.collisions(agent, plan, first, horizon))
         best: tuple[tuple[int, int, int], int, int] | None = None
+        limit = workspace.settings.max_wait * repair.scale
         for t_w in wait_points(plan, repair):
-            for wait in range(1, workspace.settings.max_wait * repair.scale + 1):
+            for wait in range(1, longest_wait(plan, repair, t_w, limit) + 1):
                 candidate = held(plan, t_w, wait)
                 if not sound(workspace, agent, candidate, t_w, repair.window_end):
                     continue
@@ -174,8 +175,19 @@ def wait_points(plan: list[Cell], repair: Repair) -> list[int]:
     rest = rest_time(plan)
     points = [t for t in range(repair.conflict.time - 1, repair.rewind_to - 1, -1) if t < rest]
     if not points and rest > 0:
-        points = [rest - 1]
+        reach = repair.conflict.time - repair.rewind_to  # as far back before arriving as the window reaches
+        points = list(range(rest - 1, max(-1, rest - 1 - reach), -1))
     return points
+
+
+def longest_wait(plan: list[Cell], repair: Repair, t_w: int, limit: int) -> int:
+    """``limit``, or for an agent arriving late instead of resting in the way, long
+    enough to arrive after the conflict: makespan spent rather than information."""
+    if t_w >= repair.conflict.time:
+        return limit
+    if rest_time(plan) <= repair.rewind_to:
+        return max(limit, repair.conflict.time - t_w + 1)
+    return limit
 
 
 def held(plan: list[Cell], t: int, wait: int) -> list[Cell]:
@@ -474,10 +486,10 @@ TIERS: tuple[Tier, ...] = (WaitTier(), YieldTier(), StaticTier(), DynamicTier(),
 #: The tier names in that order (``resolved_by_tier`` keys; figures show them so).
 TIER_ORDER: tuple[str, ...] = tuple(tier.name for tier in TIERS)
 #: The order tried by default: cheapest disclosure first. A wait or a few forbidden
-#: cells (one IU each) before an occupancy scan, a joint window only when it
-#: succeeds, and sub-paths last (they cost a window of states per agent shown).
+#: cells (one IU each) before an occupancy scan, then sub-paths (a window of states
+#: per agent shown), and a joint window (every state in its region) last.
 #: Chosen on the tuning set in BENCHMARKS.md.
-DEFAULT_TIERS: tuple[str, ...] = ("wait", "static", "yield", "joint", "dynamic")
+DEFAULT_TIERS: tuple[str, ...] = ("wait", "static", "yield", "dynamic", "joint")
 _BY_NAME = {tier.name: tier for tier in TIERS}
 
 
