@@ -6,7 +6,8 @@
 ``tradeoff``: on one Table 1 row per map (random-32-32-20 at 60 agents,
 random-64-64-20 at 100, den312d and the warehouse at 64), each of the
 parameter settings in ``SETTINGS`` (the settings that trade one for the other:
-the traffic rules' weight, the longest wait, the tier order), on the row's
+the traffic rules' weight, the longest wait, the tier order, when deferred
+agents re-enter), on the row's
 first instances of the paper protocol (random scenarios 1-5, then generated
 seeds 1-5; generated seeds alone on den312d). Prints mean IU, mean makespan
 and success per setting and draws ``benchmarks/figures/icmapf-tradeoff.png``:
@@ -47,7 +48,8 @@ SETTINGS: dict[str, dict[str, Any]] = {
     "highway 10": {"planner": "st-astar:highway=10"},
     "max_wait 2": {"max_wait": 2},
     "max_wait 16": {"max_wait": 16},
-    "no wait tier": {"tiers": "static,yield,joint,dynamic"},
+    "no wait tier": {"tiers": "static,yield,dynamic,joint"},
+    "reenter when-clear": {"reenter": "when-clear"},
 }
 FIGURES = Path(__file__).parent / "figures"
 

@@ -91,7 +91,7 @@ class Coordinator:
         self.book = ConflictBook(self.occupancy)
         self.stats["initial_conflicts"] = len(self.book.conflicts())
         # start-last-after: one more phase for agents the last one could not settle, once the others rest.
-        extra = 1 if self.settings.reenter is Reentry.LAST_AFTER else 0
+        extra = 1 if self.settings.reenter in (Reentry.LAST_AFTER, Reentry.WHEN_CLEAR) else 0
         for phase in range(1, self.settings.phases + 1 + extra):
             self.stats["phases"] = phase
             self.scale = min(phase, self.settings.phases)
@@ -127,7 +127,7 @@ class Coordinator:
         ``final`` phase after it once the others are done (``reenter``)."""
         deferred = sorted(self.deferred)
         reenter, last = self.settings.reenter, self.scale == self.settings.phases
-        if reenter is Reentry.LAST_AFTER and last and not final:
+        if not final and ((reenter is Reentry.LAST_AFTER and last) or reenter is Reentry.WHEN_CLEAR):
             self._reenter_when_clear(deferred)
         else:
             others = [p for a, p in enumerate(self.occupancy.paths) if a not in self.deferred]
