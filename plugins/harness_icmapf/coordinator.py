@@ -14,6 +14,7 @@ import random
 import time
 from collections import Counter
 from collections.abc import Sequence
+from enum import Enum
 from typing import Any
 
 from harness import Disclosure, InformationLedger, Instance, Planner
@@ -24,6 +25,17 @@ from .agent import Agent, AgentView, Planning, plan_all_alone
 from .detect import Conflict, ConflictBook, Occupancy, at, rest_time
 from .settings import Policy, Reentry, Settings
 from .tiers import Item, Repair, Told, WaitTier, manhattan
+
+#: Most final phases (start-last-after, when-clear) after ``phases``.
+FINAL_PHASES = 3
+
+
+class Entry(Enum):
+    """How deferred agents start again in one phase."""
+
+    AT_START = "start"  # from time 0
+    AFTER_OTHERS = "after"  # once every other agent rests
+    WHEN_CLEAR = "when-clear"  # at the first timestep its plan alone meets no settled agent on the move
 
 
 class StandIn(Agent):
@@ -90,16 +102,16 @@ class Coordinator:
         self.occupancy = Occupancy(paths)
         self.book = ConflictBook(self.occupancy)
         self.stats["initial_conflicts"] = len(self.book.conflicts())
-        # start-last-after: one more phase for agents the last one could not settle, once the others rest.
-        extra = 1 if self.settings.reenter in (Reentry.LAST_AFTER, Reentry.WHEN_CLEAR) else 0
-        for phase in range(1, self.settings.phases + 1 + extra):
+        # start-last-after, when-clear: up to FINAL_PHASES final phases for agents the last one could not settle.
+        finals = FINAL_PHASES if self.settings.reenter in (Reentry.LAST_AFTER, Reentry.WHEN_CLEAR) else 0
+        for phase in range(1, self.settings.phases + 1 + finals):
             self.stats["phases"] = phase
             self.scale = min(phase, self.settings.phases)
             self.repairs.clear()
             if phase > 1:
                 if not self.deferred:
                     break
-                self._reintroduce(final=phase > self.settings.phases)
+                self._reintroduce(self._entry(phase))
             self._resolve_all()
             if not self.deferred:
                 break
@@ -120,18 +132,29 @@ class Coordinator:
             if chosen is not None:
                 self._defer(chosen)
 
-    def _reintroduce(self, final: bool = False) -> None:
-        """Phase 2+: deferred agents plan alone again, from time 0, once the others
-        are done, or (``start-last-after``) from time 0 but in the last phase as
-        soon as their plans alone are clear of the settled agents, and in a
-        ``final`` phase after it once the others are done (``reenter``)."""
+    def _entry(self, phase: int) -> Entry:
+        """How deferred agents re-enter in ``phase`` (``reenter``). A final phase
+        re-enters them once the others rest; the one after it from time 0 again
+        (for an agent that must pass somewhere before another comes to rest)."""
+        reenter, phases = self.settings.reenter, self.settings.phases
+        if phase > phases:
+            return Entry.AFTER_OTHERS if (phase - phases) % 2 == 1 else Entry.AT_START
+        if reenter is Reentry.AFTER_OTHERS:
+            return Entry.AFTER_OTHERS
+        if reenter is Reentry.WHEN_CLEAR or (reenter is Reentry.LAST_AFTER and phase == phases):
+            return Entry.WHEN_CLEAR
+        return Entry.AT_START
+
+    def _reintroduce(self, entry: Entry) -> None:
+        """Phase 2+: deferred agents plan alone again and start from time 0, once
+        the others are done, or as soon as their plans alone are clear of the
+        settled agents."""
         deferred = sorted(self.deferred)
-        reenter, last = self.settings.reenter, self.scale == self.settings.phases
-        if not final and ((reenter is Reentry.LAST_AFTER and last) or reenter is Reentry.WHEN_CLEAR):
+        if entry is Entry.WHEN_CLEAR:
             self._reenter_when_clear(deferred)
         else:
             others = [p for a, p in enumerate(self.occupancy.paths) if a not in self.deferred]
-            after = reenter is Reentry.AFTER_OTHERS or final
+            after = entry is Entry.AFTER_OTHERS
             begin = max((rest_time(p) for p in others), default=0) if after else 0
             for agent, path in zip(deferred, plan_all_alone([self.agents[a] for a in deferred], begin, self.deadline)):
                 if path is not None:

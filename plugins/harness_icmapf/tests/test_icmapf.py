@@ -512,3 +512,20 @@ def test_planning_alone_under_traffic_rules_goes_round_against_a_lane() -> None:
 def test_the_highway_weight_is_refused_below_one() -> None:
     with pytest.raises(HarnessError, match="^--param planner=st-astar:highway=0.5: "):
         ICMAPF(planner="st-astar:highway=0.5")
+
+
+def test_in_the_last_phase_a_deferred_agent_starts_once_its_plan_alone_is_clear() -> None:
+    # The deadlock of test_a_deadlock_is_broken_by_deferral with two phases: in the second (last)
+    # one agent 0 holds at its start until agent 1 has passed, then follows its own plan alone;
+    # it is told the state that held it back, one IU, as a wait is.
+    g = grid("@@@@@@@@@.@@@", ".............")
+    inst = instance(g, [(0, 9), (1, 12)], [(1, 1), (1, 0)])
+    output, ledger, stats = solve(inst, phases=2)
+    assert output.status == "solved" and stats["deferred"] == 1 and stats["phases"] == 2
+    (held,) = [d for d in ledger if d.kind == "wait"]
+    assert held.recipient == 0 and held.information_units == 1 and int(held.items[0][0]) == 1
+    path = output.paths[0]
+    begin = next(t for t, cell in enumerate(path) if cell != (0, 9)) - 1
+    assert begin > 0 and len(path) - begin - 1 == 9  # then straight along its shortest path (9 moves)
+    # Every phase re-entering that way (when-clear) solves it the same here.
+    assert solve(inst, reenter="when-clear").output.paths == output.paths
