@@ -23,8 +23,9 @@ from harness.search import DeadlineExceeded
 
 from .agent import Agent, AgentView, Planning, plan_all_alone
 from .detect import Conflict, ConflictBook, Occupancy, at, rest_time
+from .repair import Item, Repair, Told, manhattan
 from .settings import Policy, Reentry, Settings
-from .tiers import Item, Repair, Told, WaitTier, manhattan
+from .tiers import WaitTier
 
 #: Most final phases (start-last-after, when-clear) after ``phases``.
 FINAL_PHASES = 3

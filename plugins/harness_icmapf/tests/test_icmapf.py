@@ -529,3 +529,23 @@ def test_in_the_last_phase_a_deferred_agent_starts_once_its_plan_alone_is_clear(
     assert begin > 0 and len(path) - begin - 1 == 9  # then straight along its shortest path (9 moves)
     # Every phase re-entering that way (when-clear) solves it the same here.
     assert solve(inst, reenter="when-clear").output.paths == output.paths
+
+
+@pytest.mark.parametrize(
+    ("reenter", "entries"),
+    [
+        ("start-last-after", ["start", "when-clear", "after", "start", "after"]),
+        ("when-clear", ["when-clear", "when-clear", "after", "start", "after"]),
+        ("start", ["start", "start"]),
+        ("after", ["after", "after"]),
+    ],
+)
+def test_how_deferred_agents_re_enter_phase_by_phase(reenter: str, entries: list[str]) -> None:
+    from harness_icmapf.coordinator import FINAL_PHASES, Coordinator
+
+    solver = ICMAPF(reenter=reenter)  # 3 phases
+    coordinator = Coordinator(
+        corridor_swap(3), SpaceTimeAStar(), InformationLedger(2), solver.settings, 0, float("inf"), {}
+    )
+    finals = FINAL_PHASES if reenter in ("start-last-after", "when-clear") else 0
+    assert [coordinator._entry(phase).value for phase in range(2, 4 + finals)] == entries
