@@ -69,7 +69,9 @@ class ICMAPF(Solver):
         "try_other": Parameter(True, "if every tier fails for the selected agent, try them for the other one"),
         "reenter": Parameter(
             Reentry.LAST_AFTER.value,
-            "deferred agents re-enter at time 0 ('start') or once the others are done ('after')",
+            "deferred agents re-enter at time 0 ('start'), once the others are done ('after'), as soon as"
+            " clear of them ('when-clear'), or at time 0 but when clear in the last phase ('start-last-after');"
+            " the last two add final phases",
             choices=tuple(r.value for r in Reentry),
         ),
         "planner": Parameter(
