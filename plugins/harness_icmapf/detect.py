@@ -46,6 +46,16 @@ class Occupancy:
         self._all_resting[path[-1]].pop(agent, None)
         self._set_resting(path[-1])
 
+    def free_after(self, agent: int, cell: Cell, t: int, limit: int) -> int:
+        """For how many timesteps after ``t`` (at most ``limit``) no other agent is on
+        ``cell``: how long ``agent`` could hold it."""
+        parked = [rest for a, rest in self.resting_at(cell).items() if a != agent]
+        until = min([t + limit, *(rest - 1 for rest in parked)])
+        for u in range(t + 1, until + 1):
+            if any(other != agent for other in self.cells.get((cell, u), ())):
+                return u - t - 1
+        return max(0, until - t)
+
     def resting_at(self, cell: Cell) -> dict[int, int]:
         """Every agent at rest on ``cell``, with the time it came to rest."""
         return self._all_resting.get(cell, {})
@@ -73,8 +83,26 @@ class Occupancy:
         return list(self.iter_collisions(agent, path, first, last))
 
     def collides(self, agent: int, path: Sequence[Cell], first: int, last: int) -> bool:
-        """Whether ``path`` collides at all in ``first..last`` (stops at the first collision)."""
-        return next(self.iter_collisions(agent, path, first, last), None) is not None
+        """Whether ``path`` collides at all in ``first..last`` (stops at the first
+        collision; the re-simulation every candidate repair goes through, so a
+        plain loop rather than ``iter_collisions``)."""
+        rest, end = rest_time(path), len(path) - 1
+        cells, moves, resting = self.cells, self.moves, self.resting
+        for t in range(first, last + 1):
+            cell = path[t] if t <= end else path[end]
+            there = cells.get((cell, t))
+            if there and (len(there) > 1 or agent not in there):
+                return True
+            parked = resting.get(cell)
+            if parked is not None and parked[0] != agent and t >= parked[1]:
+                return True
+            if t < rest:
+                following = path[t + 1]
+                if following != cell:
+                    swapping = moves.get((t, following, cell))
+                    if swapping and (len(swapping) > 1 or agent not in swapping):
+                        return True
+        return False
 
     def iter_collisions(
         self, agent: int, path: Sequence[Cell], first: int, last: int

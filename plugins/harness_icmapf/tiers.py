@@ -86,9 +86,12 @@ class WaitTier(Tier):
         best: tuple[tuple[int, int, int], int, int] | None = None
         limit = workspace.settings.max_wait * repair.scale
         for t_w in wait_points(plan, repair):
-            for wait in range(1, longest_wait(plan, repair, t_w, limit) + 1):
+            longest = longest_wait(plan, repair, t_w, limit)
+            longest = occupancy.free_after(agent, plan[t_w], t_w, longest)  # held there: nobody else may come
+            for wait in range(1, longest + 1):
                 candidate = held(plan, t_w, wait)
-                if not sound(workspace, agent, candidate, t_w, repair.window_end):
+                end = workspace.check_end(agent, candidate, repair.window_end)
+                if occupancy.collides(agent, candidate, t_w + wait, end):  # held until t_w + wait: free
                     continue
                 later = len(occupancy.collisions(agent, candidate, first, horizon + wait))
                 if later >= now:
