@@ -10,6 +10,7 @@ import subprocess
 import sys
 import time
 from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -119,6 +120,18 @@ def test_the_shipped_experiments_load(movingai) -> None:  # type: ignore[no-unty
         per_row.setdefault((j.label, j.instance.provenance.map, j.instance.agents), 0)
         per_row[(j.label, j.instance.provenance.map, j.instance.agents)] += 1
     assert set(per_row.values()) == {20}  # the paper's 20 instances per row
+
+
+def test_the_icmapf_protocol_has_20_instances_per_row_5_from_the_scenarios(movingai) -> None:  # type: ignore[no-untyped-def]
+    protocol = load(ROOT / "experiments" / "paper-icmapf.toml")
+    rows: dict[tuple[str, int], list[Any]] = {}
+    for job in jobs(protocol):
+        rows.setdefault((job.instance.provenance.map, job.instance.agents), []).append(job.instance.provenance)
+    assert len(rows) == 32 and {len(v) for v in rows.values()} == {20}
+    for (map_name, _), provenances in rows.items():
+        from_scenarios = [p for p in provenances if p.scen is not None]
+        assert len(from_scenarios) == (0 if map_name == "den312d" else 5)
+        assert len({(p.scen, p.seed) for p in provenances}) == 20  # 20 distinct instances
 
 
 def sweep_command(path: Path, out: Path, *extra: str) -> list[str]:
