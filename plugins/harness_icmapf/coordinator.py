@@ -1,11 +1,13 @@
 """The coordinator: S2 detection, S3 control, and the pipeline that escalates
-through the S4 tiers (``tiers.py``) and deferral.
+through the S4 tiers (``tiers.py``) and deferral, phase after phase.
 
-It holds the global view (every plan). Agents get other-agent information only
-as disclosures it makes through the ledger: the conflict cells (S4.1), short
+It holds the global view (every plan, and their conflicts in a
+``ConflictBook``). Agents get other-agent information only as disclosures it
+makes through the ledger: the conflict cell of a wait, the cells of S4.1, short
 sub-paths of conflicting agents (S4.2), local occupancy for a yield (S4.0), and
 the states a local joint planner is given (S4.3). Every candidate repair is
-re-simulated against all other agents before it is committed.
+re-simulated against all other agents before it is committed; S4.1 and S4.2
+are rehearsed first on a ``StandIn``, which tells no agent anything.
 """
 
 from __future__ import annotations
