@@ -22,8 +22,8 @@ class Reentry(Enum):
 
     AT_START = "start"  # from time 0, planned against the settled plans
     AFTER_OTHERS = "after"  # once every other agent has come to rest
-    LAST_AFTER = "start-last-after"  # from time 0, but in the last phase once the others have come to rest
-    WHEN_CLEAR = "when-clear"  # as soon as the plan alone meets no settled agent, then once the others rest
+    LAST_AFTER = "start-last-after"  # from time 0; in the last phase when clear; then final phases
+    WHEN_CLEAR = "when-clear"  # as soon as the plan alone meets no settled agent on the move; then final phases
 
 
 @dataclass(frozen=True)
