@@ -5,7 +5,7 @@ ledger recorded beside those the agent nodes counted.
     python benchmarks/bench_distributed.py [--repeats 2]
 
 Instances: the five lab problems (5 robots, 6x6) and the builtin 8x8 maze with
-6 agents generated with seed 28 (every tier resolves a conflict there). Needs
+6 agents generated with seed 28 (with IC-MAPF 0.1.0 every tier resolved a conflict there). Needs
 the ``ros`` extra; runs on this host with a random ``ROS_DOMAIN_ID`` and
 localhost-only discovery.
 """
