@@ -48,7 +48,7 @@ class StandIn(Agent):
     find the few that suffice before telling the agent anything; what a
     stand-in is shown reaches no agent (and is not in the ledger)."""
 
-    def __init__(self, view: AgentView, planner: Planner) -> None:
+    def __init__(self, view: AgentView, planner: Planner) -> None:  # not Agent's: a stand-in is no agent
         self.view = view
         self.planner = planner
 
@@ -118,7 +118,7 @@ class Coordinator:
             self._resolve_all()
             if not self.deferred:
                 break
-        if self.deferred or self.book.conflicts():
+        if self.deferred or self.book.earliest() is not None:
             return None
         return [list(p) for p in self.occupancy.paths]
 
@@ -170,7 +170,7 @@ class Coordinator:
         the ones re-entered before it): makespan spent instead of information. The
         agent is told the state that held it back last, one IU, as a wait is."""
         settled = set(range(len(self.agents))) - set(deferred)
-        horizon = max(len(p) for p in self.occupancy.paths)
+        horizon = self.occupancy.horizon()
         for agent in deferred:
             alone = self.agents[agent].plan_alone(0, self.deadline)
             if alone is None:

@@ -68,6 +68,10 @@ class Occupancy:
         else:
             self.resting.pop(cell, None)
 
+    def horizon(self) -> int:
+        """The length of the longest plan: from then on every agent rests."""
+        return max(len(p) for p in self.paths)
+
     def replace(self, agent: int, path: list[Cell]) -> None:
         self._remove(agent, self.paths[agent])
         self.paths[agent] = list(path)
@@ -208,8 +212,8 @@ def conflicts_of(occupancy: Occupancy, agent: int) -> set[Conflict]:
                 if other != agent:
                     cells = (cell, following) if agent > other else (following, cell)
                     found.add(Conflict(t, ConflictKind.EDGE, cells, (min(agent, other), max(agent, other))))
-    goal, horizon = path[-1], max(len(p) for p in occupancy.paths)
-    for t in range(rest, horizon):
+    goal = path[-1]
+    for t in range(rest, occupancy.horizon()):
         for other in occupancy.cells.get((goal, t), ()):
             if other != agent:
                 found.add(Conflict(t, ConflictKind.TARGET, (goal,), (agent, other), agent))

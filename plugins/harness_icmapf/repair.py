@@ -13,7 +13,7 @@ from __future__ import annotations
 
 from abc import ABC, abstractmethod
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import TYPE_CHECKING, ClassVar, Protocol
 
 import numpy as np
@@ -48,6 +48,10 @@ class Repair:
     window_end: int
     #: For a tier that ``chooses_agent``: every agent that may act, ``agent`` first.
     actors: tuple[int, ...] = ()
+
+    def by(self, agent: int) -> Repair:
+        """The same repair, made by ``agent`` (one of ``actors``)."""
+        return replace(self, agent=agent, actors=())
 
     @property
     def forever(self) -> bool:
@@ -127,17 +131,15 @@ def replan_window(
     planning: Planning,
     static: Sequence[Disclosure],
     dynamic: Sequence[Disclosure] = (),
-    commit: bool = True,
 ) -> list[Collision] | None:
-    """Ask ``planning`` (the agent, or its stand-in) to replan back onto its
-    plan at the window's end, then (if that fails) to the goal; return None at
-    the first candidate re-simulation finds sound (committing it, unless
-    ``commit`` is false), else every collision the candidates ran into."""
+    """Ask ``planning`` (the agent) to replan back onto its plan at the
+    window's end, then (if that fails) to the goal; commit the first candidate
+    re-simulation finds sound and return None, else every collision the
+    candidates ran into."""
     clean, points = try_window(workspace, repair, planning, static, dynamic)
     if clean is None:
         return points
-    if commit:
-        workspace.commit(repair.agent, clean)
+    workspace.commit(repair.agent, clean)
     return None
 
 
@@ -148,7 +150,9 @@ def try_window(
     static: Sequence[Disclosure],
     dynamic: Sequence[Disclosure] = (),
 ) -> tuple[list[Cell] | None, list[Collision]]:
-    """``replan_window``'s candidates: the first sound one (or None) and the collisions of those before it."""
+    """``replan_window``'s candidates, asked of ``planning`` (the agent, or a
+    stand-in in a rehearsal) and committed nowhere: the first sound one (or
+    None) and the collisions of those before it."""
     agent, t0, end = repair.agent, repair.rewind_to, repair.window_end
     points: list[Collision] = []
     for to_goal in (True,) if repair.forever else (False, True):

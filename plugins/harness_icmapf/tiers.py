@@ -48,13 +48,14 @@ __all__ = [
 class WaitTier(Tier):
     """Hold position (tried before S4.0). The coordinator, which re-simulates
     against every plan anyway, looks for a wait (1 to ``max_wait`` timesteps, at
-    a timestep from the rewind to just before the conflict; for an agent already
-    at its goal, before it arrives, long enough for the conflict to pass) after which an agent's own plan re-simulates
-    clean past the window and meets fewer agents anywhere later than before;
-    of every such wait of either conflicting agent, the one leaving the fewest
-    collisions later, then the shortest plan, then the shortest wait. The agent
-    is told only the conflict cell, as the other agent's state at the conflict
-    time (one IU), and holds there: nothing else about any other agent reaches it."""
+    a timestep from the rewind to just before the conflict; for an agent
+    already at its goal, before it arrives, long enough for the conflict to
+    pass) after which an agent's own plan re-simulates clean past the window
+    and meets fewer agents anywhere later than before; of every such wait of
+    either conflicting agent, the one leaving the fewest collisions later, then
+    the shortest plan, then the shortest wait. The agent is told only the
+    conflict cell, as the other agent's state at the conflict time (one IU),
+    and holds there: nothing else about any other agent reaches it."""
 
     name = "wait"
     kind = "wait"
@@ -62,25 +63,26 @@ class WaitTier(Tier):
 
     def try_repair(self, repair: Repair, told: Told, workspace: Workspace) -> bool:
         best: tuple[tuple[int, int, int], int, int, int] | None = None
+        horizon = workspace.occupancy.horizon()
         for agent in repair.actors or (repair.agent,):
-            found = self._best_wait(repair, agent, workspace)
+            found = self._best_wait(repair, agent, workspace, horizon)
             if found is not None and (best is None or found[0] < best[0]):
                 best = (found[0], agent, found[1], found[2])
         if best is None:
             return False
         _, agent, t_w, wait = best
-        acting = Repair(agent, repair.conflict, repair.scale, repair.rewind_to, repair.window_end)
         plan = workspace.occupancy.paths[agent]
-        workspace.disclose(agent, self.kind, conflict_items(acting, repair.conflict.time))
+        workspace.disclose(agent, self.kind, conflict_items(repair.by(agent), repair.conflict.time))
         workspace.commit(agent, workspace.agents[agent].yield_plan(t_w, [at(plan, t_w)], wait))
         return True
 
     @staticmethod
-    def _best_wait(repair: Repair, agent: int, workspace: Workspace) -> tuple[tuple[int, int, int], int, int] | None:
+    def _best_wait(
+        repair: Repair, agent: int, workspace: Workspace, horizon: int
+    ) -> tuple[tuple[int, int, int], int, int] | None:
         """``(key, timestep, wait)`` of ``agent``'s best wait, None if none will do."""
         occupancy = workspace.occupancy
         plan = occupancy.paths[agent]
-        horizon = max(len(p) for p in occupancy.paths)
         first = repair.rewind_to
         now = len(occupancy.collisions(agent, plan, first, horizon))
         best: tuple[tuple[int, int, int], int, int] | None = None
@@ -176,9 +178,9 @@ class StaticTier(Tier):
         """Rehearsed for each agent that may act; the one told fewest cells acts
         (then the one whose plan grows least: makespan spent where it costs least)."""
         best: tuple[tuple[bool, int, int], Repair, list[Item]] | None = None
-        makespan = max(len(p) for p in workspace.occupancy.paths)
+        makespan = workspace.occupancy.horizon()
         for agent in repair.actors or (repair.agent,):
-            acting = Repair(agent, repair.conflict, repair.scale, repair.rewind_to, repair.window_end)
+            acting = repair.by(agent)
             found = self._rehearse(acting, workspace)
             if found is not None:
                 added, length = found
@@ -258,8 +260,8 @@ class DynamicTier(Tier):
                     shares.append([(other, *at(paths[other], t), t) for t in range(first, reach + 1)])
                     shown[other] = reach
             subpaths = [*told.subpaths, *(draft(repair.agent, self.kind, items) for items in shares)]
-            points = replan_window(workspace, repair, standin, [static], subpaths, commit=False)
-            if points is None:
+            clean, points = try_window(workspace, repair, standin, [static], subpaths)
+            if clean is not None:
                 return shares
             told.hits = {other for _, _, other in points}
             if not told.hits:
