@@ -9,7 +9,7 @@ from __future__ import annotations
 from harness.errors import HarnessError
 from harness.model import Cell
 
-from .detect import at, rest_time
+from .detect import Occupancy, at, rest_time
 from .joint_tier import JointTier, JointWindow
 from .repair import (
     STATIC_KIND,
@@ -47,15 +47,15 @@ __all__ = [
 
 class WaitTier(Tier):
     """Hold position (tried before S4.0). The coordinator, which re-simulates
-    against every plan anyway, looks for a wait (1 to ``max_wait`` timesteps, at
-    a timestep from the rewind to just before the conflict; for an agent
-    already at its goal, before it arrives, long enough for the conflict to
-    pass) after which an agent's own plan re-simulates clean past the window
-    and meets fewer agents anywhere later than before; of every such wait of
-    either conflicting agent, the one leaving the fewest collisions later, then
-    the shortest plan, then the shortest wait. The agent is told only the
-    conflict cell, as the other agent's state at the conflict time (one IU),
-    and holds there: nothing else about any other agent reaches it."""
+    against every plan anyway, looks for a wait after which an agent's own plan
+    re-simulates clean past the window and meets fewer agents anywhere later
+    than before (``wait_options`` says where and how long); of every such wait
+    of either conflicting agent, the one leaving the fewest collisions later,
+    then the shortest plan, then the shortest wait. The agent is told one other
+    agent's state (one IU) and holds: the conflict cell at the conflict time,
+    or, for an agent that arrives at its goal later, the last state on its
+    goal that it lets go first (every earlier pass goes before it too).
+    Nothing else about any other agent reaches it."""
 
     name = "wait"
     kind = "wait"
@@ -65,32 +65,32 @@ class WaitTier(Tier):
         best: tuple[tuple[int, int, int], int, int, int] | None = None
         horizon = workspace.occupancy.horizon()
         for agent in repair.actors or (repair.agent,):
-            found = self._best_wait(repair, agent, workspace, horizon)
+            found = self._best_wait(repair.by(agent), workspace, horizon)
             if found is not None and (best is None or found[0] < best[0]):
                 best = (found[0], agent, found[1], found[2])
         if best is None:
             return False
         _, agent, t_w, wait = best
         plan = workspace.occupancy.paths[agent]
-        workspace.disclose(agent, self.kind, conflict_items(repair.by(agent), repair.conflict.time))
+        bound = told_state(repair.by(agent), workspace.occupancy, plan, rest_time(plan) + wait)
+        workspace.disclose(agent, self.kind, [bound])
         workspace.commit(agent, workspace.agents[agent].yield_plan(t_w, [at(plan, t_w)], wait))
         return True
 
     @staticmethod
-    def _best_wait(
-        repair: Repair, agent: int, workspace: Workspace, horizon: int
-    ) -> tuple[tuple[int, int, int], int, int] | None:
-        """``(key, timestep, wait)`` of ``agent``'s best wait, None if none will do."""
-        occupancy = workspace.occupancy
+    def _best_wait(repair: Repair, workspace: Workspace, horizon: int) -> tuple[tuple[int, int, int], int, int] | None:
+        """``(key, timestep, wait)`` of the acting agent's best wait, None if none will do."""
+        occupancy, agent = workspace.occupancy, repair.agent
         plan = occupancy.paths[agent]
-        first = repair.rewind_to
+        options = wait_options(plan, repair, occupancy, workspace.settings.max_wait * repair.scale)
+        first = min((t for t, _ in options), default=repair.rewind_to)
         now = len(occupancy.collisions(agent, plan, first, horizon))
         best: tuple[tuple[int, int, int], int, int] | None = None
-        limit = workspace.settings.max_wait * repair.scale
-        for t_w in wait_points(plan, repair):
-            longest = longest_wait(plan, repair, t_w, limit)
-            longest = occupancy.free_after(agent, plan[t_w], t_w, longest)  # held there: nobody else may come
-            for wait in range(1, longest + 1):
+        for t_w, waits in options:
+            longest = occupancy.free_after(agent, plan[t_w], t_w, waits[-1])  # held there: nobody else may come
+            for wait in waits:
+                if wait > longest:
+                    break
                 candidate = held(plan, t_w, wait)
                 end = workspace.check_end(agent, candidate, repair.window_end)
                 if occupancy.collides(agent, candidate, t_w + wait, end):  # held until t_w + wait: free
@@ -102,6 +102,42 @@ class WaitTier(Tier):
                 if best is None or key < best[0]:
                     best = (key, t_w, wait)
         return best
+
+
+def arrives_late(repair: Repair) -> bool:
+    """The acting agent rests at its goal in a target conflict: it may arrive later instead."""
+    return repair.conflict.kind == "target" and repair.conflict.resting == repair.agent
+
+
+def wait_options(plan: list[Cell], repair: Repair, occupancy: Occupancy, limit: int) -> list[tuple[int, list[int]]]:
+    """Each timestep a wait may go at, with the wait lengths to try there (shortest first).
+
+    From the rewind to just before the conflict, 1 to ``limit`` timesteps (for
+    an agent arriving late instead of resting in the way, long enough to
+    arrive after the conflict). An agent resting at its goal in a target
+    conflict may also hold at any timestep before it arrives, until one of the
+    agents passing through its goal from the conflict on has gone by (without
+    arriving after the longest plan ends: the makespan stays), so that one
+    alert can let every earlier pass go too."""
+    options = [(t_w, list(range(1, longest_wait(plan, repair, t_w, limit) + 1))) for t_w in wait_points(plan, repair)]
+    if arrives_late(repair):
+        rest, horizon = rest_time(plan), occupancy.horizon()
+        passes = passes_through(occupancy, repair.agent, plan[-1], repair.conflict.time, horizon)
+        late = sorted({t - rest + 1 + extra for _, t in passes for extra in (0, 1) if t + extra + 2 <= horizon})
+        options += [(t_w, late) for t_w in range(rest - 1, -1, -1)] if late else []
+    return options
+
+
+def told_state(repair: Repair, occupancy: Occupancy, plan: list[Cell], arrival: int) -> Item:
+    """The one state a wait tells the agent: the conflict, or for an agent
+    arriving at its goal at ``arrival`` instead, the last pass through its goal
+    before then (which that arrival lets go first, as every earlier one)."""
+    if arrives_late(repair):
+        passes = passes_through(occupancy, repair.agent, plan[-1], repair.conflict.time, arrival - 1)
+        if passes:
+            other, t = passes[-1]
+            return (other, *plan[-1], t)
+    return conflict_items(repair, repair.conflict.time)[0]
 
 
 def wait_points(plan: list[Cell], repair: Repair) -> list[int]:
@@ -125,6 +161,11 @@ def longest_wait(plan: list[Cell], repair: Repair, t_w: int, limit: int) -> int:
     if rest_time(plan) <= repair.rewind_to:
         return max(limit, repair.conflict.time - t_w + 1)
     return limit
+
+
+def passes_through(occupancy: Occupancy, agent: int, cell: Cell, first: int, last: int) -> list[tuple[int, int]]:
+    """``(other, t)`` for every other agent on ``cell`` at a timestep in ``first..last``, in time order."""
+    return [(o, t) for t in range(first, last + 1) for o in occupancy.cells.get((cell, t), ()) if o != agent]
 
 
 def held(plan: list[Cell], t: int, wait: int) -> list[Cell]:

@@ -130,21 +130,27 @@ def test_a_corridor_swap_with_the_pocket_in_the_middle_needs_joint_planning() ->
 
 def test_a_deadlock_is_broken_by_deferral() -> None:
     # Agent 0 leaves its pocket for a goal deep in the corridor, where agent 1
-    # must pass to reach the dead end. By the time they meet, agent 0 cannot get
-    # back to the pocket within any repair window: it is deferred (parked in its
+    # must pass to reach the dead end. Under the paper's tiers, by the time they meet, agent 0
+    # cannot get back to the pocket within any repair window: it is deferred (parked in its
     # pocket), agent 1 goes through, and agent 0 is solved in the second phase.
     g = grid("@@@@@@@@@.@@@", ".............")
     inst = instance(g, [(0, 9), (1, 12)], [(1, 1), (1, 0)])
-    output, ledger, stats = solve(inst)
+    output, ledger, stats = solve(inst, **PAPER)
     assert output.status == "solved"
     assert stats["deferred"] == 1 and stats["phases"] == 2
-    single, _, single_stats = solve(inst, phases=1, reenter="start")
+    single, _, single_stats = solve(inst, phases=1, reenter="start", **PAPER)
     assert single.status == "unsolved" and single_stats["deferred"] == 1
     # start-last-after (the default) adds a final phase for what the last one could not settle,
     # re-entered once the others rest: makespan spent instead of information.
-    late, _, late_stats = solve(inst, phases=1)
+    late, _, late_stats = solve(inst, phases=1, **PAPER)
     assert late.status == "solved" and late_stats["phases"] == 2
     assert len(late.paths[0]) > len(output.paths[0])
+    # The default tiers need no deferral: agent 0 holds in its pocket and arrives after agent 1
+    # has passed its goal, told that one state; the makespan is agent 1's shortest plan's.
+    waited, ledger, stats = solve(inst)
+    assert waited.status == "solved" and stats["deferred"] == 0 and stats["phases"] == 1
+    assert [(d.recipient, d.kind, d.items.tolist()) for d in ledger] == [(0, "wait", [[1, 1, 1, 11]])]
+    assert [len(p) for p in waited.paths] == [13, 13]
 
 
 def test_iu_counted_by_hand_on_the_corridor_swap() -> None:
@@ -377,6 +383,23 @@ def test_a_crossing_is_resolved_by_one_wait_for_one_iu() -> None:
     assert any(path[t] == path[t + 1] for t in range(2))  # it held its cell once before the centre
 
 
+def test_one_late_arrival_lets_every_pass_through_the_goal_go_first_for_one_iu() -> None:
+    # Agent 0 comes down a dead-end entrance and rests at (1, 5), in a one-cell corridor that
+    # agents 1 and 2 (one behind the other) pass through at t=4 and t=5. Neither can go round
+    # and the corridor is no place to wait: agent 0 holds at its start instead and arrives after
+    # both. It is told one state, agent 2's on its goal at t=5 (the last pass it lets go), and
+    # nothing about agent 1, whose conflict that one alert resolves as well.
+    inst = instance(grid("@@@.@@@@@", ".........", "@@@@@@@@@"), [(0, 3), (1, 1), (1, 0)], [(1, 5), (1, 8), (1, 7)])
+    output, ledger, stats = solve(inst)
+    assert output.status == "solved" and stats["initial_conflicts"] == 2
+    assert dict(stats["resolved_by_tier"]) == {"wait": 1}
+    (alert,) = list(ledger)
+    assert alert.recipient == 0 and alert.items.tolist() == [[2, 1, 5, 5]]
+    path = output.paths[0]
+    assert path[:4] == [(0, 3)] * 4 and path.index((1, 5)) == 6  # held at the start, arrived after both
+    assert max(len(p) for p in output.paths) == 8  # the makespan stays: agents 1 and 2 take 7 moves alone
+
+
 def test_a_wait_must_leave_fewer_collisions_than_it_found() -> None:
     # Agent 1 rests for good on the only way through: no wait of agent 0 helps, and waiting
     # agent 1 before it arrives would leave it in the way later: the wait tier declines, and
@@ -520,7 +543,7 @@ def test_in_the_last_phase_a_deferred_agent_starts_once_its_plan_alone_is_clear(
     # it is told the state that held it back, one IU, as a wait is.
     g = grid("@@@@@@@@@.@@@", ".............")
     inst = instance(g, [(0, 9), (1, 12)], [(1, 1), (1, 0)])
-    output, ledger, stats = solve(inst, phases=2)
+    output, ledger, stats = solve(inst, phases=2, **PAPER)
     assert output.status == "solved" and stats["deferred"] == 1 and stats["phases"] == 2
     (held,) = [d for d in ledger if d.kind == "wait"]
     assert held.recipient == 0 and held.information_units == 1 and int(held.items[0][0]) == 1
@@ -528,7 +551,7 @@ def test_in_the_last_phase_a_deferred_agent_starts_once_its_plan_alone_is_clear(
     begin = next(t for t, cell in enumerate(path) if cell != (0, 9)) - 1
     assert begin > 0 and len(path) - begin - 1 == 9  # then straight along its shortest path (9 moves)
     # Every phase re-entering that way (when-clear) solves it the same here.
-    assert solve(inst, reenter="when-clear").output.paths == output.paths
+    assert solve(inst, reenter="when-clear", **PAPER).output.paths == output.paths
 
 
 @pytest.mark.parametrize(
