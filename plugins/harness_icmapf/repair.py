@@ -165,7 +165,7 @@ def try_window(
             dynamic=tuple(dynamic),
         )
         candidate = planning.replan(alert, workspace.deadline)
-        if candidate is None:
+        if candidate is None or too_long(workspace, repair, candidate):
             continue
         found = workspace.occupancy.collisions(agent, candidate, t0, workspace.check_end(agent, candidate, end))
         if not found:
@@ -200,6 +200,15 @@ def unknown_collision_cells(points: list[Collision], known: set[Cell]) -> dict[C
         if cell not in known:
             fresh[cell] = (other, max(t + 1, fresh.get(cell, (0, 0))[1]))
     return fresh
+
+
+def too_long(workspace: Workspace, repair: Repair, candidate: list[Cell]) -> bool:
+    """Whether ``candidate`` would lengthen the longest plan by more than a wait
+    may last (``max_wait`` times the phase's scale): no repair then, so the next
+    tier or deferral takes the conflict, and the next phase allows twice as much
+    (on the tuning set in BENCHMARKS.md, unbounded detours raised
+    random-32-32-20's makespan at 100 agents by a third)."""
+    return len(candidate) > workspace.occupancy.horizon() + workspace.settings.max_wait * repair.scale
 
 
 def sound(workspace: Workspace, agent: int, candidate: list[Cell], t0: int, end: int) -> bool:

@@ -6,6 +6,8 @@ in ``repair.py``.
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 from harness.errors import HarnessError
 from harness.model import Cell
 
@@ -209,7 +211,10 @@ class StaticTier(Tier):
     rehearses those rounds first on a stand-in of the agent (its planner and
     its plan, told nothing) and tells the agent only a set of cells its replan
     re-simulates clean under, all at once; when the rounds do not get there,
-    the agent is told nothing."""
+    the agent is told nothing. An agent resting at its goal in a target
+    conflict may instead arrive later (``late_arrivals``), by the end of the
+    longest plan; any other replan may lengthen it as much as a wait may
+    (``too_long``)."""
 
     name = "static"
     kind = STATIC_KIND
@@ -218,31 +223,35 @@ class StaticTier(Tier):
     def try_repair(self, repair: Repair, told: Told, workspace: Workspace) -> bool:
         """Rehearsed for each agent that may act; the one told fewest cells acts
         (then the one whose plan grows least: makespan spent where it costs least)."""
-        best: tuple[tuple[bool, int, int], Repair, list[Item]] | None = None
+        best: tuple[tuple[bool, int, int], Repair, list[Item], list[Item]] | None = None
         makespan = workspace.occupancy.horizon()
         for agent in repair.actors or (repair.agent,):
             acting = repair.by(agent)
-            found = self._rehearse(acting, workspace)
-            if found is not None:
+            for option, first in [(acting, conflict_items(acting)), *late_arrivals(acting, workspace)]:
+                found = self._rehearse(option, first, workspace)
+                if found is None or (option is not acting and found[1] > makespan):  # arriving late: by then
+                    continue
                 added, length = found
-                key = (length > makespan, len(added) + len(conflict_items(acting)), length)
+                key = (length > makespan, len(added) + len(first), length)
                 if best is None or key < best[0]:
-                    best = (key, acting, added)
+                    best = (key, option, first, added)
         if best is None:
             return False
-        _, acting, added = best
-        told = told if acting.agent == repair.agent else Told()
-        static = [conflict_cells(acting, told, workspace)]
+        _, acting, first, added = best
+        if acting.window_end == repair.window_end:  # the conflict cells, disclosed once per conflict
+            static = [conflict_cells(acting, told if acting.agent == repair.agent else Told(), workspace)]
+        else:  # a late arrival: the pass it lets go first
+            static = [workspace.disclose(acting.agent, self.kind, first)]
         if added:
             static.append(workspace.disclose(acting.agent, self.kind, added))
         return replan_window(workspace, acting, workspace.agents[acting.agent], static) is None
 
-    def _rehearse(self, repair: Repair, workspace: Workspace) -> tuple[list[Item], int] | None:
-        """The cells to forbid besides the conflict cells (none: those suffice) and
-        the length of the plan they give, or None when ``static_rounds`` rounds
-        find no replan that re-simulates clean."""
+    def _rehearse(self, repair: Repair, first: list[Item], workspace: Workspace) -> tuple[list[Item], int] | None:
+        """The cells to forbid besides ``first`` (none: those suffice) and the
+        length of the plan they give, or None when ``static_rounds`` rounds find
+        no replan that re-simulates clean."""
         standin = workspace.standin(repair.agent)
-        rounds = [draft(repair.agent, self.kind, conflict_items(repair))]
+        rounds = [draft(repair.agent, self.kind, first)]
         known = {(r, c) for r, c, _ in rounds[0].cells()}
         added: list[Item] = []
         for _ in range(workspace.settings.static_rounds * repair.scale):
@@ -258,6 +267,26 @@ class StaticTier(Tier):
             added += items
             known |= set(fresh)
         return None
+
+
+def late_arrivals(repair: Repair, workspace: Workspace) -> list[tuple[Repair, list[Item]]]:
+    """For an agent resting at its goal in a target conflict: a replan that
+    arrives after the last pass through its goal (by the end of the longest
+    plan), rewound to before it arrives as far as the window reaches, with the
+    one state that says so (that pass), its goal forbidden until then.
+    Every earlier pass goes first too: one IU for all of them."""
+    if not arrives_late(repair):
+        return []
+    occupancy = workspace.occupancy
+    plan = occupancy.paths[repair.agent]
+    horizon = occupancy.horizon()
+    passes = passes_through(occupancy, repair.agent, plan[-1], repair.conflict.time, horizon)
+    if not passes or passes[-1][1] + 2 > horizon:
+        return []
+    other, last = passes[-1]
+    reach = repair.conflict.time - repair.rewind_to  # rewound as far before arriving as the window reaches
+    late = replace(repair, rewind_to=max(0, rest_time(plan) - 1 - reach), window_end=last)
+    return [(late, [(other, *plan[-1], last)])]
 
 
 class DynamicTier(Tier):

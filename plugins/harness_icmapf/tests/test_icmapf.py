@@ -400,6 +400,36 @@ def test_one_late_arrival_lets_every_pass_through_the_goal_go_first_for_one_iu()
     assert max(len(p) for p in output.paths) == 8  # the makespan stays: agents 1 and 2 take 7 moves alone
 
 
+def test_a_late_arrival_replans_into_a_pocket_told_the_pass_it_lets_go_first() -> None:
+    # Agent 0 rests at (1, 5) from t=2 in a one-cell corridor that agent 1 passes through at t=5;
+    # a pocket (0, 4) opens above the corridor on agent 0's way. Holding anywhere on its own plan
+    # would stay in agent 1's way, so S4.1 rewinds agent 0 to before it arrives and forbids its
+    # goal until that pass: it waits in the pocket. It is told the pass, then (rehearsed) the
+    # two cells its first replans ran into agent 1 on; agent 1 is told nothing.
+    inst = instance(grid("@@@@.@@@@", ".........", "@@@@@@@@@"), [(1, 3), (1, 0)], [(1, 5), (1, 8)])
+    output, ledger, stats = solve(inst, phases=1)
+    assert output.status == "solved" and dict(stats["resolved_by_tier"]) == {"static": 1}
+    assert {d.recipient for d in ledger} == {0} and set(by_kind(ledger)) == {"static-cells"}
+    first, *rest = [d.items.tolist() for d in ledger]
+    assert first == [[1, 1, 5, 5]] and sum(len(items) for items in rest) == ledger.information_units - 1 == 2
+    path = output.paths[0]
+    assert (0, 4) in path and path.index((1, 5)) > 5 and len(output.paths[1]) == 9  # the makespan stays
+
+
+def test_a_repair_may_lengthen_the_longest_plan_only_as_much_as_a_wait_may() -> None:
+    # Agent 0 rests where it starts, in the middle of the bottom row; agent 1 must go round the
+    # block to cross: a detour of 16 more moves from where the window starts. It is no repair
+    # while max_wait (the most a plan may grow by) is below that: nothing is disclosed and the
+    # single phase ends unsolved; at 16 the same static repair goes through for one IU.
+    inst = instance(grid(".........", *[".@@@@@@@."] * 5, "........."), [(6, 4), (6, 0)], [(6, 4), (6, 8)])
+    refused, ledger, stats = solve(inst, tiers="static", phases=1, max_wait=15)
+    assert refused.status == "unsolved" and stats["attempts_by_tier"]["static"] >= 1
+    assert ledger.information_units == 0
+    allowed, ledger, stats = solve(inst, tiers="static", phases=1, max_wait=16)
+    assert allowed.status == "solved" and dict(stats["resolved_by_tier"]) == {"static": 1}
+    assert ledger.information_units == 1 and [len(p) for p in allowed.paths] == [1, 25]
+
+
 def test_a_wait_must_leave_fewer_collisions_than_it_found() -> None:
     # Agent 1 rests for good on the only way through: no wait of agent 0 helps, and waiting
     # agent 1 before it arrives would leave it in the way later: the wait tier declines, and
