@@ -47,7 +47,12 @@ class ICMAPF(Solver):
         "parking_radius": Parameter(
             2, "S4.0: moves to the farthest parking cell considered (paper: 1 to 3)", minimum=0
         ),
-        "max_wait": Parameter(8, "wait tier and S4.0: longest wait (in place, or at a parking cell)", minimum=0),
+        "max_wait": Parameter(
+            8,
+            "wait tier and S4.0: longest wait (in place, or at a parking cell); the most any repair may"
+            " lengthen the longest plan by",
+            minimum=0,
+        ),
         "static_rounds": Parameter(
             10, "S4.1: rounds of adding the cells a candidate still collides on (rehearsed)", minimum=1
         ),
