@@ -56,6 +56,7 @@ class ICMAPF(Solver):
         "static_rounds": Parameter(
             10, "S4.1: rounds of adding the cells a candidate still collides on (rehearsed)", minimum=1
         ),
+        "late_margin": Parameter(8, "S4.1: a late arrival waits within this many cells of its own way in", minimum=0),
         "dynamic_rounds": Parameter(
             3, "S4.2: rounds of sharing sub-paths of the agents a candidate still hits", minimum=1
         ),

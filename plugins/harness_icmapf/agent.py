@@ -47,6 +47,9 @@ class Alert:
     static: tuple[Disclosure, ...] = ()  # cells to avoid over the window (S4.1): the conflict cells, then each round's
     forever: bool = False  # the static cells are agents resting at their goals: avoid them for good
     dynamic: tuple[Disclosure, ...] = ()  # other agents' sub-paths (S4.2), one disclosure each
+    #: Stay within this many cells of the own plan's window (a late arrival waits near its way
+    #: in); None: anywhere. Read off the agent's own plan: no information about others.
+    margin: int | None = None
 
 
 class Planning(Protocol):
@@ -101,8 +104,19 @@ class Agent:
         v = self.view
         for disclosure in (*alert.static, *alert.dynamic):
             v.receive(disclosure)
+        request = self.replan_request(alert)
+        segment = self.planner.plan(v.grid, request, deadline)
+        if segment is None:
+            return None
+        prefix = [at(v.plan, t) for t in range(alert.rewind_to)]
+        suffix = [] if request.park else v.plan[alert.window_end + 1 :]
+        return prefix + segment + suffix
+
+    def replan_request(self, alert: Alert) -> PlanRequest:
+        """The window's planning task: from the own plan at the rewind, back onto
+        it at the window's end (or to the goal), under the alert's constraints."""
+        v = self.view
         t0 = alert.rewind_to
-        start = at(v.plan, t0)
         to_goal = alert.to_goal or alert.window_end >= rest_time(v.plan)
         target = v.goal if to_goal else v.plan[alert.window_end]
         # A cell's own time, when it has one, says until when to avoid it.
@@ -112,13 +126,8 @@ class Agent:
             for r, c, t in static.cells()
         )
         moving = tuple(tuple(((r, c), t) for r, c, t in d.cells()) for d in alert.dynamic)
-        request = PlanRequest(start, t0, target, park=to_goal, forbidden=forbidden, moving=moving)
-        segment = self.planner.plan(v.grid, request, deadline)
-        if segment is None:
-            return None
-        prefix = [at(v.plan, t) for t in range(t0)]
-        suffix = [] if to_goal else v.plan[alert.window_end + 1 :]
-        return prefix + segment + suffix
+        region = None if alert.margin is None else around(v.plan[t0 : alert.window_end + 1], alert.margin)
+        return PlanRequest(at(v.plan, t0), t0, target, park=to_goal, forbidden=forbidden, moving=moving, region=region)
 
     def parking_routes(self, t0: int, occupied: Disclosure, radius: int) -> list[list[Cell]]:
         """S4.0: routes from the own position at ``t0`` to nearby parking cells,
@@ -152,6 +161,12 @@ class Agent:
         prefix = [at(v.plan, t) for t in range(t0)]
         detour = route + [route[-1]] * wait + route[-2::-1]
         return prefix + detour + v.plan[t0 + 1 :]
+
+
+def around(cells: Sequence[Cell], margin: int) -> tuple[int, int, int, int]:
+    """The box (row0, col0, row1, col1) holding ``cells``, ``margin`` cells wider on every side."""
+    rows, cols = [r for r, _ in cells], [c for _, c in cells]
+    return (min(rows) - margin, min(cols) - margin, max(rows) + margin, max(cols) + margin)
 
 
 def plan_all_alone(agents: Sequence[Planning], start_time: int, deadline: float | None) -> list[list[Cell] | None]:

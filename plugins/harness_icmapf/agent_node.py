@@ -118,6 +118,7 @@ class AgentNode:
             static=tuple(self.alerts[int(i)] for i in message["static"]),
             forever=bool(message["forever"]),
             dynamic=tuple(self.alerts[int(i)] for i in message["dynamic"]),
+            margin=None if message.get("margin") is None else int(message["margin"]),
         )
         return {"plan": self._agent().replan(alert, _deadline(message))}
 

@@ -12,6 +12,7 @@ are rehearsed first on a ``StandIn``, which tells no agent anything.
 
 from __future__ import annotations
 
+import dataclasses
 import random
 import time
 from collections import Counter
@@ -19,11 +20,11 @@ from collections.abc import Sequence
 from enum import Enum
 from typing import Any
 
-from harness import Disclosure, InformationLedger, Instance, Planner
+from harness import Disclosure, InformationLedger, Instance, Planner, PlanRequest
 from harness.model import Cell
 from harness.search import DeadlineExceeded
 
-from .agent import Agent, AgentView, Planning, plan_all_alone
+from .agent import Agent, AgentView, Alert, Planning, plan_all_alone
 from .detect import Conflict, ConflictBook, Occupancy, at, rest_time
 from .repair import Item, Repair, Told, manhattan
 from .settings import Policy, Reentry, Settings
@@ -46,11 +47,23 @@ class StandIn(Agent):
     agent's own plan, and nothing it was told. The coordinator, which sees every
     plan anyway, rehearses a replan on it under constraints it has not sent, to
     find the few that suffice before telling the agent anything; what a
-    stand-in is shown reaches no agent (and is not in the ledger)."""
+    stand-in is shown reaches no agent (and is not in the ledger).
 
-    def __init__(self, view: AgentView, planner: Planner) -> None:  # not Agent's: a stand-in is no agent
+    Its searches stop at ``latest``, the last timestep a plan the coordinator
+    would accept may reach (``repair.too_long``): that bound is the
+    coordinator's, and no agent is sent it. Within it the search finds what an
+    unbounded one would (A* never expands a state beyond the cost it returns),
+    so the agent, told the same constraints, plans the same path; a rehearsal
+    that finds nothing ends sooner."""
+
+    def __init__(self, view: AgentView, planner: Planner, latest: int | None = None) -> None:
+        # not Agent's: a stand-in is no agent
         self.view = view
         self.planner = planner
+        self.latest = latest
+
+    def replan_request(self, alert: Alert) -> PlanRequest:
+        return dataclasses.replace(super().replan_request(alert), max_time=self.latest)
 
 
 class Coordinator:
@@ -271,10 +284,11 @@ class Coordinator:
         before = old if old is not None else self.occupancy.paths[agent]
         return end + max(0, len(candidate) - len(before)) + self.settings.lookahead * self.scale
 
-    def standin(self, agent: int) -> Planning:
-        """A stand-in for ``agent`` to rehearse a replan with (``StandIn``)."""
+    def standin(self, agent: int, latest: int | None = None) -> Planning:
+        """A stand-in for ``agent`` to rehearse a replan with (``StandIn``), searching up to ``latest``."""
         start, goal = self.instance.starts[agent], self.instance.goals[agent]
-        return StandIn(AgentView(self.grid, agent, start, goal, list(self.occupancy.paths[agent])), self.planner)
+        view = AgentView(self.grid, agent, start, goal, list(self.occupancy.paths[agent]))
+        return StandIn(view, self.planner, latest)
 
     # --- helpers ---------------------------------------------------------------------------
 

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import heapq
 import itertools
+from collections import Counter
 from collections.abc import Iterator, Sequence
 
 from harness.model import Cell
@@ -25,10 +26,14 @@ class Occupancy:
         self.resting: dict[Cell, tuple[int, int]] = {}  # cell -> (agent, rest time), the earliest to rest there
         self._all_resting: dict[Cell, dict[int, int]] = {}  # cell -> every agent resting there (a deferred
         # agent parked at its start may rest on another's goal): removing one must not forget the other
+        self._lengths: Counter[int] = Counter()  # plan length -> how many plans have it (for ``horizon``)
+        self._longest = 0
         for agent, path in enumerate(self.paths):
             self._add(agent, path)
 
     def _add(self, agent: int, path: list[Cell]) -> None:
+        self._lengths[len(path)] += 1
+        self._longest = max(self._longest, len(path))
         rest = rest_time(path)
         for t in range(rest):
             self.cells.setdefault((path[t], t), set()).add(agent)
@@ -38,6 +43,11 @@ class Occupancy:
         self._set_resting(path[-1])
 
     def _remove(self, agent: int, path: list[Cell]) -> None:
+        self._lengths[len(path)] -= 1
+        if not self._lengths[len(path)]:
+            del self._lengths[len(path)]
+            if len(path) == self._longest:
+                self._longest = max(self._lengths, default=0)
         rest = rest_time(path)
         for t in range(rest):
             self.cells[(path[t], t)].discard(agent)
@@ -69,8 +79,8 @@ class Occupancy:
             self.resting.pop(cell, None)
 
     def horizon(self) -> int:
-        """The length of the longest plan: from then on every agent rests."""
-        return max(len(p) for p in self.paths)
+        """The length of the longest plan: from then on every agent rests (kept as plans change)."""
+        return self._longest
 
     def replace(self, agent: int, path: list[Cell]) -> None:
         self._remove(agent, self.paths[agent])

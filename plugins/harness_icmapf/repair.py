@@ -48,6 +48,8 @@ class Repair:
     window_end: int
     #: For a tier that ``chooses_agent``: every agent that may act, ``agent`` first.
     actors: tuple[int, ...] = ()
+    #: Replans stay within this many cells of the own plan's window (None: anywhere).
+    margin: int | None = None
 
     def by(self, agent: int) -> Repair:
         """The same repair, made by ``agent`` (one of ``actors``)."""
@@ -94,8 +96,9 @@ class Workspace(Protocol):
         """The last timestep re-simulation checks a candidate to."""
         ...
 
-    def standin(self, agent: int) -> Planning:
-        """The agent's planning rehearsed in the coordinator: its planner and plan, told nothing."""
+    def standin(self, agent: int, latest: int | None = None) -> Planning:
+        """The agent's planning rehearsed in the coordinator: its planner and plan,
+        told nothing, searching no later than ``latest``."""
         ...
 
 
@@ -163,6 +166,7 @@ def try_window(
             static=tuple(static),
             forever=repair.forever,
             dynamic=tuple(dynamic),
+            margin=repair.margin,
         )
         candidate = planning.replan(alert, workspace.deadline)
         if candidate is None or too_long(workspace, repair, candidate):
@@ -208,7 +212,12 @@ def too_long(workspace: Workspace, repair: Repair, candidate: list[Cell]) -> boo
     tier or deferral takes the conflict, and the next phase allows twice as much
     (on the tuning set in BENCHMARKS.md, unbounded detours raised
     random-32-32-20's makespan at 100 agents by a third)."""
-    return len(candidate) > workspace.occupancy.horizon() + workspace.settings.max_wait * repair.scale
+    return len(candidate) - 1 > latest_arrival(workspace, repair)
+
+
+def latest_arrival(workspace: Workspace, repair: Repair) -> int:
+    """The last timestep a repair's plan may reach (``too_long``): where a rehearsal's search stops."""
+    return workspace.occupancy.horizon() - 1 + workspace.settings.max_wait * repair.scale
 
 
 def sound(workspace: Workspace, agent: int, candidate: list[Cell], t0: int, end: int) -> bool:

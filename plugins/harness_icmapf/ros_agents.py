@@ -178,6 +178,7 @@ class RemoteAgent:
             window_end=alert.window_end,
             to_goal=alert.to_goal,
             forever=alert.forever,
+            margin=alert.margin,
             static=[self._number(d) for d in alert.static],
             dynamic=[self._number(d) for d in alert.dynamic],
         )

@@ -35,6 +35,7 @@ class Settings:
     parking_radius: int
     max_wait: int
     static_rounds: int
+    late_margin: int
     dynamic_rounds: int
     joint_agents: int
     joint_window: int

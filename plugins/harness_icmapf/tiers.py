@@ -23,6 +23,7 @@ from .repair import (
     conflict_cells,
     conflict_items,
     draft,
+    latest_arrival,
     nearby_agents,
     replan_window,
     sound,
@@ -227,9 +228,11 @@ class StaticTier(Tier):
         makespan = workspace.occupancy.horizon()
         for agent in repair.actors or (repair.agent,):
             acting = repair.by(agent)
-            for option, first in [(acting, conflict_items(acting)), *late_arrivals(acting, workspace)]:
-                found = self._rehearse(option, first, workspace)
-                if found is None or (option is not acting and found[1] > makespan):  # arriving late: by then
+            options = [(acting, conflict_items(acting), latest_arrival(workspace, acting))]
+            options += [(late, first, makespan - 1) for late, first in late_arrivals(acting, workspace)]
+            for option, first, latest in options:  # a late arrival: by the end of the longest plan
+                found = self._rehearse(option, first, workspace, latest)
+                if found is None:
                     continue
                 added, length = found
                 key = (length > makespan, len(added) + len(first), length)
@@ -246,11 +249,13 @@ class StaticTier(Tier):
             static.append(workspace.disclose(acting.agent, self.kind, added))
         return replan_window(workspace, acting, workspace.agents[acting.agent], static) is None
 
-    def _rehearse(self, repair: Repair, first: list[Item], workspace: Workspace) -> tuple[list[Item], int] | None:
+    def _rehearse(
+        self, repair: Repair, first: list[Item], workspace: Workspace, latest: int
+    ) -> tuple[list[Item], int] | None:
         """The cells to forbid besides ``first`` (none: those suffice) and the
-        length of the plan they give, or None when ``static_rounds`` rounds find
-        no replan that re-simulates clean."""
-        standin = workspace.standin(repair.agent)
+        length of the plan they give, arriving by ``latest``, or None when
+        ``static_rounds`` rounds find no such replan that re-simulates clean."""
+        standin = workspace.standin(repair.agent, latest)
         rounds = [draft(repair.agent, self.kind, first)]
         known = {(r, c) for r, c, _ in rounds[0].cells()}
         added: list[Item] = []
@@ -274,7 +279,11 @@ def late_arrivals(repair: Repair, workspace: Workspace) -> list[tuple[Repair, li
     arrives after the last pass through its goal (by the end of the longest
     plan), rewound to before it arrives as far as the window reaches, with the
     one state that says so (that pass), its goal forbidden until then.
-    Every earlier pass goes first too: one IU for all of them."""
+    Every earlier pass goes first too: one IU for all of them. The replan
+    stays within ``late_margin`` cells of the plan's way in: a search over
+    the whole map and every timestep up to the pass is what made late
+    arrivals slow (warehouse, 256 agents: 38 s of 56; within 8 cells the same
+    plans in 13 s)."""
     if not arrives_late(repair):
         return []
     occupancy = workspace.occupancy
@@ -285,7 +294,8 @@ def late_arrivals(repair: Repair, workspace: Workspace) -> list[tuple[Repair, li
         return []
     other, last = passes[-1]
     reach = repair.conflict.time - repair.rewind_to  # rewound as far before arriving as the window reaches
-    late = replace(repair, rewind_to=max(0, rest_time(plan) - 1 - reach), window_end=last)
+    margin = workspace.settings.late_margin * repair.scale  # waiting near its way in: a small search
+    late = replace(repair, rewind_to=max(0, rest_time(plan) - 1 - reach), window_end=last, margin=margin)
     return [(late, [(other, *plan[-1], last)])]
 
 
@@ -317,7 +327,7 @@ class DynamicTier(Tier):
         """The sub-paths to share (each ``(other, row, col, t)`` items of one
         agent), or None when ``dynamic_rounds`` rounds find no clean replan."""
         settings, paths = workspace.settings, workspace.occupancy.paths
-        standin = workspace.standin(repair.agent)
+        standin = workspace.standin(repair.agent, latest_arrival(workspace, repair))
         static = draft(repair.agent, STATIC_KIND, conflict_items(repair))
         current = {a for a in repair.conflict.agents if a != repair.agent}
         reach = repair.window_end + settings.lookahead * repair.scale

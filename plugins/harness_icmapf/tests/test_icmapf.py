@@ -18,10 +18,11 @@ from harness.testing import solve as run_solver
 from harness.validate import validate
 from harness_icmapf import ICMAPF, TIER_ORDER, TIERS
 from harness_icmapf import agent as agent_module
-from harness_icmapf.agent import Agent, AgentView
+from harness_icmapf.agent import Agent, AgentView, Alert
 from harness_icmapf.coordinator import StandIn
 from harness_icmapf.detect import Occupancy, detect
 from harness_icmapf.planner import SpaceTimeAStar
+from harness_icmapf.repair import draft
 from harness_icmapf.settings import Policy, Reentry, Settings
 from harness_icmapf.tiers import (
     DEFAULT_TIERS,
@@ -311,9 +312,38 @@ class Workspace:
         before = old if old is not None else self.occupancy.paths[agent]
         return end + max(0, len(candidate) - len(before)) + self.settings.lookahead
 
-    def standin(self, agent: int) -> Agent:
+    def standin(self, agent: int, latest: int | None = None) -> Agent:
         view = self.agents[agent].view
-        return StandIn(AgentView(self.grid, agent, view.start, view.goal, list(view.plan)), SpaceTimeAStar())
+        return StandIn(AgentView(self.grid, agent, view.start, view.goal, list(view.plan)), SpaceTimeAStar(), latest)
+
+
+def test_a_bounded_rehearsal_plans_what_the_agent_would_or_nothing() -> None:
+    # A stand-in searching no later than `latest` must return the agent's own (unbounded) replan
+    # whenever that one arrives by then, and nothing otherwise: the bound only cuts the search
+    # short, so what the coordinator rehearses is what the agent, told the same, plans.
+    rng = random.Random(5)
+    g = grid(*["......", ".@@.@.", ".@....", "...@@.", ".@....", "...@.."], name="bounded")
+    free = [(r, c) for r in range(6) for c in range(6) if g.is_free((r, c))]
+    compared = {"equal": 0, "none": 0}
+    for _ in range(60):
+        start, goal = rng.sample(free, 2)
+        view = AgentView(g, 0, start, goal)
+        agent = Agent(view, SpaceTimeAStar())
+        view.plan = agent.plan_alone()
+        cells = [(1, *rng.choice(free), rng.randrange(-1, 12)) for _ in range(rng.randrange(1, 5))]
+        alert = Alert(
+            rewind_to=0, window_end=len(view.plan) - 1, to_goal=True, static=(draft(0, "static-cells", cells),)
+        )
+        alone = agent.replan(alert)
+        for latest in range(0, 16, 3):
+            rehearsed = StandIn(AgentView(g, 0, start, goal, list(view.plan)), SpaceTimeAStar(), latest).replan(alert)
+            if alone is not None and len(alone) - 1 <= latest:
+                assert rehearsed == alone
+                compared["equal"] += 1
+            else:
+                assert rehearsed is None
+                compared["none"] += 1
+    assert min(compared.values()) > 20  # both cases were met
 
 
 def test_a_tier_works_from_what_it_is_passed_alone() -> None:
