@@ -70,8 +70,14 @@ class ReservationTable:
 
     def block_window(self, cell: Cell, first: int, last: int) -> None:
         """Forbid ``cell`` at every timestep of ``first..last`` (inclusive)."""
-        for t in range(first, last + 1):
-            self.block_vertex(cell, t)
+        if last < first:
+            return
+        index, cells = cell[0] * self.grid.width + cell[1], self._cells
+        self._vertex.update(range(first * cells + index, (last + 1) * cells + index, cells))
+        if last > self._last.get(index, -1):
+            self._last[index] = last
+        if last > self.horizon:
+            self.horizon = last
 
     def block_edge(self, a: Cell, b: Cell, t: int) -> None:
         """Forbid moving from ``a`` at ``t`` to ``b`` at ``t + 1``."""
