@@ -22,6 +22,7 @@ import statistics
 import sys
 
 from harness import plugins
+from harness.errors import HarnessError
 from harness.campaign import run_all
 from harness.runner import limit_threads
 from harness.selection import parse_list
@@ -142,4 +143,7 @@ def _row(map_name: str, agents: int, paper: tuple, rows: list, spread: bool = Fa
 
 
 if __name__ == "__main__":
-    main()
+    try:
+        main()
+    except HarnessError as error:  # a missing or unreadable results file: one line, no traceback
+        sys.exit(f"bench_icmapf: {error}")

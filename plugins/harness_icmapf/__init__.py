@@ -48,7 +48,7 @@ class ICMAPF(Solver):
             2, "S4.0: moves to the farthest parking cell considered (paper: 1 to 3)", minimum=0
         ),
         "max_wait": Parameter(
-            8,
+            12,
             "wait tier and S4.0: longest wait (in place, or at a parking cell); the most any repair may"
             " lengthen the longest plan by",
             minimum=0,

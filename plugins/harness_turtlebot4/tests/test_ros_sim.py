@@ -111,11 +111,11 @@ def lab_problem_on_the_cli() -> dict[str, Any]:
 
     from harness.testing.fixtures import harness
 
-    os.environ["HARNESS_DATA_DIR"] = tempfile.mkdtemp()
+    os.environ["HARNESS_DATA_DIR"] = work = tempfile.mkdtemp()
     plan = ("--solver", "icmapf", "--dataset", "lab", "--scen", "1", "--agents", "5", "--executor", "turtlebot4")
     reports = {}
-    for sim in ("kinematic", "ros"):
-        done = harness("execute", *plan, "--sim", sim, "--json")
+    for sim in ("kinematic", "ros"):  # stored in the temporary folder, not the checkout's results/
+        done = harness("execute", *plan, "--sim", sim, "--out", os.path.join(work, "runs.db"), "--json")
         assert done.exit_code == 0, done.output
         reports[sim] = json.loads(done.stdout)
     return reports
