@@ -210,8 +210,8 @@ def too_long(workspace: Workspace, repair: Repair, candidate: list[Cell]) -> boo
     """Whether ``candidate`` would lengthen the longest plan by more than a wait
     may last (``max_wait`` times the phase's scale): no repair then, so the next
     tier or deferral takes the conflict, and the next phase allows twice as much
-    (on the tuning set in BENCHMARKS.md, unbounded detours raised
-    random-32-32-20's makespan at 100 agents by a third)."""
+    (on the tuning set in BENCHMARKS.md, random-32-32-20's mean makespan at
+    100 agents was 80.0 with unbounded detours, 61.6 with this bound)."""
     return len(candidate) - 1 > latest_arrival(workspace, repair)
 
 

@@ -224,27 +224,27 @@ class StaticTier(Tier):
     def try_repair(self, repair: Repair, told: Told, workspace: Workspace) -> bool:
         """Rehearsed for each agent that may act; the one told fewest cells acts
         (then the one whose plan grows least: makespan spent where it costs least)."""
-        best: tuple[tuple[bool, int, int], Repair, list[Item], list[Item]] | None = None
+        best: tuple[tuple[bool, int, int], Repair, list[Item], list[Item], bool] | None = None
         makespan = workspace.occupancy.horizon()
         for agent in repair.actors or (repair.agent,):
             acting = repair.by(agent)
-            options = [(acting, conflict_items(acting), latest_arrival(workspace, acting))]
-            options += [(late, first, makespan - 1) for late, first in late_arrivals(acting, workspace)]
-            for option, first, latest in options:  # a late arrival: by the end of the longest plan
+            options = [(acting, conflict_items(acting), latest_arrival(workspace, acting), False)]
+            options += [(late, first, makespan - 1, True) for late, first in late_arrivals(acting, workspace)]
+            for option, first, latest, late in options:  # a late arrival: by the end of the longest plan
                 found = self._rehearse(option, first, workspace, latest)
                 if found is None:
                     continue
                 added, length = found
                 key = (length > makespan, len(added) + len(first), length)
                 if best is None or key < best[0]:
-                    best = (key, option, first, added)
+                    best = (key, option, first, added, late)
         if best is None:
             return False
-        _, acting, first, added = best
-        if acting.window_end == repair.window_end:  # the conflict cells, disclosed once per conflict
-            static = [conflict_cells(acting, told if acting.agent == repair.agent else Told(), workspace)]
-        else:  # a late arrival: the pass it lets go first
+        _, acting, first, added, late = best
+        if late:  # the pass it lets go first
             static = [workspace.disclose(acting.agent, self.kind, first)]
+        else:  # the conflict cells, disclosed once per conflict
+            static = [conflict_cells(acting, told if acting.agent == repair.agent else Told(), workspace)]
         if added:
             static.append(workspace.disclose(acting.agent, self.kind, added))
         return replan_window(workspace, acting, workspace.agents[acting.agent], static) is None
