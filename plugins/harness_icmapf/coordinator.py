@@ -25,7 +25,7 @@ from harness.model import Cell
 from harness.search import DeadlineExceeded
 
 from .agent import Agent, AgentView, Alert, Planning, plan_all_alone
-from .detect import Conflict, ConflictBook, Occupancy, at, rest_time
+from .detect import Conflict, ConflictBook, Occupancy, Passing, at, rest_time
 from .repair import Item, Repair, Told, manhattan
 from .settings import Policy, Reentry, Settings
 from .tiers import WaitTier
@@ -179,16 +179,20 @@ class Coordinator:
 
     def _reenter_when_clear(self, deferred: list[int]) -> None:
         """Each deferred agent, in turn, starts its plan alone at the first timestep
-        from which it meets none of the settled agents (those never deferred, and
-        the ones re-entered before it): makespan spent instead of information. The
-        agent is told the state that held it back last, one IU, as a wait is."""
-        settled = set(range(len(self.agents))) - set(deferred)
+        from which it meets none of the settled agents on the move (those never
+        deferred, and the ones re-entered before it; ``Passing.first_clear``):
+        makespan spent instead of information. The agent is told the state that
+        held it back last, one IU, as a wait is."""
+        passing = Passing(self.occupancy)
         horizon = self.occupancy.horizon()
         for agent in deferred:
             alone = self.agents[agent].plan_alone(0, self.deadline)
             if alone is None:
                 continue
-            begin, held = self._clear_start(agent, alone, settled, horizon)
+            clear = passing.first_clear(alone, horizon)
+            begin = horizon if clear is None else clear
+            shown = begin if clear is None else begin - 1  # the start that was not clear, if any
+            held = self._first_met(agent, [alone[0]] * shown + alone, horizon) if shown >= 0 else None
             if held is not None:
                 t, (r, c), other = held
                 self._alert_time = t
@@ -196,25 +200,14 @@ class Coordinator:
             path = self.agents[agent].plan_alone(begin, self.deadline)
             if path is not None:
                 self._commit(agent, path, count=False)
-                settled.add(agent)
+                passing.add(path)
                 horizon = max(horizon, len(path))
 
-    def _clear_start(
-        self, agent: int, alone: list[Cell], settled: set[int], horizon: int
-    ) -> tuple[int, tuple[int, Cell, int] | None]:
-        """The first start time (at most ``horizon``) at which ``alone`` meets no
-        settled agent on the move, and the collision that ruled out the one before (None at 0)."""
-        start, held = alone[0], None
-        rests = {a: rest_time(self.occupancy.paths[a]) for a in settled}
-        for begin in range(horizon + 1):
-            path = [start] * begin + alone
-            found = self.occupancy.iter_collisions(agent, path, 0, len(path) + horizon)
-            # A settled agent resting for good on the way is no reason to wait: the repairs handle it.
-            hit = next((h for h in found if h[2] in settled and h[0] < rests[h[2]]), None)
-            if hit is None:
-                return begin, held
-            held = hit
-        return horizon, held
+    def _first_met(self, agent: int, path: list[Cell], horizon: int) -> tuple[int, Cell, int] | None:
+        """The first collision of ``path`` with an agent on the move (one resting
+        for good on the way is no reason to wait: the repairs handle it)."""
+        found = self.occupancy.iter_collisions(agent, path, 0, len(path) + horizon)
+        return next((h for h in found if h[0] < rest_time(self.occupancy.paths[h[2]])), None)
 
     # --- S3: control ---------------------------------------------------------------------
 

@@ -12,7 +12,7 @@ from collections.abc import Iterator, Sequence
 from harness.model import Cell
 from harness.search.conflicts import Conflict, ConflictKind, at, detect, rest_time
 
-__all__ = ["Conflict", "ConflictBook", "Occupancy", "at", "conflicts_of", "detect", "rest_time"]
+__all__ = ["Conflict", "ConflictBook", "Occupancy", "Passing", "at", "conflicts_of", "detect", "rest_time"]
 
 
 class Occupancy:
@@ -136,6 +136,41 @@ class Occupancy:
                 for other in moves.get((t, path[t + 1], cell), ()):
                     if other != agent:
                         yield (t, path[t + 1], other)
+
+
+class Passing:
+    """When agents on the move are on each cell and make each move, read off an
+    ``Occupancy`` once (plans added later with ``add``): for finding the first
+    timestep a plan started later meets none of them (``first_clear``) in time
+    linear in what passes along the plan, instead of re-simulating every start."""
+
+    def __init__(self, occupancy: Occupancy) -> None:
+        self.at: dict[Cell, list[int]] = {}
+        self.moving: dict[tuple[Cell, Cell], list[int]] = {}
+        for (cell, t), agents in occupancy.cells.items():
+            if agents:
+                self.at.setdefault(cell, []).append(t)
+        for (t, a, b), agents in occupancy.moves.items():
+            if agents:
+                self.moving.setdefault((a, b), []).append(t)
+
+    def add(self, path: Sequence[Cell]) -> None:
+        """One more agent's plan, on the move until it rests."""
+        for t in range(rest_time(path)):
+            self.at.setdefault(path[t], []).append(t)
+            if path[t + 1] != path[t]:
+                self.moving.setdefault((path[t], path[t + 1]), []).append(t)
+
+    def first_clear(self, alone: Sequence[Cell], last: int) -> int | None:
+        """The least ``begin`` in ``0..last`` such that waiting at ``alone[0]`` until
+        ``begin``, then following ``alone`` and resting at its end, meets no agent
+        on the move (on a cell, or swapping), or None; ``alone`` has no waits."""
+        start, goal, length = alone[0], alone[-1], len(alone)
+        lo = max([0, *(t - length + 2 for t in self.at.get(goal, ()))])  # resting at the goal: after the last pass
+        hi = min([last, *(t - 1 for t in self.at.get(start, ()))])  # waiting at the start: before the first
+        bad = {t - k for k in range(1, length) for t in self.at.get(alone[k], ())}
+        bad.update(t - k for k in range(length - 1) for t in self.moving.get((alone[k + 1], alone[k]), ()))
+        return next((begin for begin in range(lo, hi + 1) if begin not in bad), None)
 
 
 class ConflictBook:

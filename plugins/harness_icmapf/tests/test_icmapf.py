@@ -20,7 +20,7 @@ from harness_icmapf import ICMAPF, TIER_ORDER, TIERS
 from harness_icmapf import agent as agent_module
 from harness_icmapf.agent import Agent, AgentView, Alert
 from harness_icmapf.coordinator import StandIn
-from harness_icmapf.detect import Occupancy, detect
+from harness_icmapf.detect import Occupancy, Passing, detect, rest_time
 from harness_icmapf.planner import SpaceTimeAStar
 from harness_icmapf.repair import draft
 from harness_icmapf.settings import Policy, Reentry, Settings
@@ -344,6 +344,35 @@ def test_a_bounded_rehearsal_plans_what_the_agent_would_or_nothing() -> None:
                 assert rehearsed is None
                 compared["none"] += 1
     assert min(compared.values()) > 20  # both cases were met
+
+
+def meets_moving(occupancy: Occupancy, agent: int, alone: list[Cell], begin: int) -> bool:
+    """Whether ``alone`` started at ``begin`` collides with an agent on the move (re-simulated)."""
+    path = [alone[0]] * begin + alone
+    found = occupancy.iter_collisions(agent, path, 0, len(path) + occupancy.horizon())
+    return any(t < rest_time(occupancy.paths[other]) for t, _, other in found)
+
+
+def test_the_first_clear_start_is_the_one_re_simulation_finds() -> None:
+    # Passing.first_clear against trying every start in turn with the occupancy's own
+    # re-simulation (collisions with agents on the move; resting ones do not count), on random
+    # plans of random agents on an open grid.
+    rng = random.Random(11)
+    g = grid(*["......"] * 6, name="clear")
+    free = [(r, c) for r in range(6) for c in range(6)]
+    planner = SpaceTimeAStar()
+    compared = {"clear": 0, "never": 0}
+    for _ in range(80):
+        cells = rng.sample(free, 10)
+        paths = [Agent(AgentView(g, a, cells[2 * a], cells[2 * a + 1]), planner).plan_alone() for a in range(4)]
+        paths = [[*[p[0]] * rng.randrange(4), *p] for p in paths]  # some start late
+        occupancy = Occupancy([*paths, [cells[8]]])  # agent 4 parked at its start
+        alone = Agent(AgentView(g, 4, cells[8], cells[9]), planner).plan_alone()
+        last = occupancy.horizon()
+        expected = next((b for b in range(last + 1) if not meets_moving(occupancy, 4, alone, b)), None)
+        assert Passing(occupancy).first_clear(alone, last) == expected
+        compared["never" if expected is None else "clear"] += 1
+    assert min(compared.values()) >= 5  # both outcomes were met
 
 
 def test_a_tier_works_from_what_it_is_passed_alone() -> None:
