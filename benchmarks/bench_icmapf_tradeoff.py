@@ -6,7 +6,7 @@
 ``tradeoff``: on one Table 1 row per map (random-32-32-20 at 60 agents,
 random-64-64-20 at 100, den312d and the warehouse at 64), each of the
 parameter settings in ``SETTINGS`` (the settings that trade one for the other:
-the traffic rules' weight, the longest wait, the tier order, when deferred
+the traffic rules' weight, the map's congestion, the longest wait, the tier order, when deferred
 agents re-enter), on the row's
 first instances of the paper protocol (random scenarios 1-5, then generated
 seeds 1-5; generated seeds alone on den312d). Prints mean IU, mean makespan
@@ -41,11 +41,13 @@ from harness.selection import parse_list
 ROWS = {"random-32-32-20": 60, "random-64-64-20": 100, "den312d": 64, "warehouse-10-20-10-2-1": 64}
 #: label -> parameters; "default" is IC-MAPF's defaults.
 SETTINGS: dict[str, dict[str, Any]] = {
-    "paper tiers, no lanes": {"tiers": "yield,static,dynamic,joint", "planner": "st-astar"},
-    "no lanes": {"planner": "st-astar"},
-    "highway 2": {"planner": "st-astar:highway=2"},
+    "paper tiers, plain A*": {"tiers": "yield,static,dynamic,joint", "planner": "st-astar"},
+    "no lanes, no congestion": {"planner": "st-astar"},
+    "no congestion": {"planner": "st-astar:highway=3"},
+    "congestion 2": {"planner": "st-astar:highway=3,congestion=2"},
+    "highway 2": {"planner": "st-astar:highway=2,congestion=1"},
     "default": {},
-    "highway 10": {"planner": "st-astar:highway=10"},
+    "highway 10": {"planner": "st-astar:highway=10,congestion=1"},
     "max_wait 2": {"max_wait": 2},
     "max_wait 16": {"max_wait": 16},
     "no wait tier": {"tiers": "static,yield,dynamic,joint"},

@@ -28,7 +28,7 @@ from .planner import SpaceTimeAStar
 from .settings import Policy, Reentry, Settings
 from .tiers import DEFAULT_TIERS, TIER_ORDER, TIERS, Tier
 
-__version__ = "0.3.0"
+__version__ = "0.4.0"
 __all__ = ["ICMAPF", "TIER_ORDER", "TIERS", "Settings", "SpaceTimeAStar", "Tier"]
 
 
@@ -81,7 +81,7 @@ class ICMAPF(Solver):
             choices=tuple(r.value for r in Reentry),
         ),
         "planner": Parameter(
-            "st-astar:highway=3",
+            "st-astar:highway=3,congestion=1",
             "single-agent planner used by S1 and S4: NAME or NAME:KEY=VALUE,KEY=VALUE with its parameters"
             " (see `harness plugins NAME`)",
         ),

@@ -53,8 +53,10 @@ class SpaceTimeAStar(Planner):
 
     With ``highway`` above 1, a request with no constraints (planning alone,
     S1 and re-entry) follows the map's traffic rules (``traffic.py``): a move
-    against a one-way lane costs ``highway``. Requests with constraints (S4's
-    replans) are planned for the fewest timesteps, as without it."""
+    against a one-way lane costs ``highway``; with ``congestion`` above 0,
+    entering a cell costs that much more times how busy the map makes it
+    (``traffic.congestion``). Requests with constraints (S4's replans) are
+    planned for the fewest timesteps, as without them."""
 
     name = "st-astar"
     parameters = {
@@ -63,12 +65,17 @@ class SpaceTimeAStar(Planner):
             "cost of a move against a one-way lane of the map when planning alone (1: no traffic rules)",
             minimum=1.0,
         ),
+        "congestion": Parameter(
+            0.0,
+            "extra cost of entering the busiest cells of the map when planning alone (0: none)",
+            minimum=0.0,
+        ),
     }
 
     def plan(self, grid: GridMap, request: PlanRequest, deadline: float | None) -> list[Cell] | None:
-        weight = self.params["highway"]
-        if weight > 1 and _alone(request):
-            return highway_path(grid, request.start, request.target, weight, _salt(request))
+        weight, busy = self.params["highway"], self.params["congestion"]
+        if (weight > 1 or busy > 0) and _alone(request):
+            return highway_path(grid, request.start, request.target, weight, _salt(request), busy)
         return space_time_astar(
             grid,
             request.start,

@@ -30,9 +30,10 @@ ros_loopback = ros.ros_loopback
 
 #: Seven agents on the builtin 8x8 maze, generated with seed 6: with every tier on, each resolves a
 #: conflict (wait 1, yield 1, static 2, dynamic 1, joint 1), so every request of the wire is exercised;
-#: S1 follows the default traffic rules; 21 alerts, 150 IU.
+#: S1 follows the traffic rules without congestion (with it, the maze's S1 plans differ and not every
+#: tier fires; the defaults over ROS are checked by the test of nodes already running); 21 alerts, 150 IU.
 MAZE = ("maze-8-8", 7, 6)
-EVERY_TIER = {"tiers": "wait,yield,static,dynamic,joint"}
+EVERY_TIER = {"tiers": "wait,yield,static,dynamic,joint", "planner": "st-astar:highway=3"}
 
 
 def _maze() -> Instance:

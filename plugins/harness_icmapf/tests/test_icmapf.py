@@ -621,6 +621,87 @@ def test_planning_alone_under_traffic_rules_goes_round_against_a_lane() -> None:
     assert any(r == 3 for r, _ in round_trip) and cost(round_trip, 3) == 10 < cost(straight, 3) == 18
 
 
+def weighted_digraph(g: GridMap, weight: float, busy: float = 0.0) -> Any:
+    """The map's moves as a networkx digraph: each costs ``weight`` against a lane, else 1,
+    plus ``busy`` times the congestion of the cell it enters."""
+    import networkx as nx
+
+    from harness_icmapf.traffic import against_traffic, congestion
+
+    against, crowded = against_traffic(g), congestion(g, weight)
+    graph = nx.DiGraph()
+    for here in range(g.width * g.height):
+        for there in g.neighbors[here]:
+            step = weight if (here, there) in against else 1.0
+            graph.add_edge(here, there, weight=step + busy * crowded[there])
+    return graph
+
+
+def random_grid(seed: int, size: int = 12, density: float = 0.25) -> GridMap:
+    rng = random.Random(seed)
+    return grid(*("".join("@" if rng.random() < density else "." for _ in range(size)) for _ in range(size)))
+
+
+@pytest.mark.parametrize("g", [grid(*RINGS), random_grid(1), random_grid(2)], ids=["rings", "random1", "random2"])
+def test_congestion_counts_the_routes_through_each_cell_as_networkx_betweenness_does(g: GridMap) -> None:
+    # Every cheapest route from a source to each cell it reaches, under the traffic rules, the
+    # routes among equally cheap ones shared out: networkx's betweenness from that source, plus
+    # the route ending at the cell itself (and every route at the source).
+    import networkx as nx
+
+    from harness_icmapf.traffic import _routes_through, _weighted_moves
+
+    graph = weighted_digraph(g, 3.0)
+    moves = _weighted_moves(g, 3.0)
+    for source in list(graph.nodes)[::5]:
+        ours = _routes_through(moves, source)
+        theirs = nx.betweenness_centrality_subset(graph, [source], list(graph.nodes), normalized=False, weight="weight")
+        reached = nx.descendants(graph, source)
+        assert ours[source] == pytest.approx(len(reached) + 1)
+        for cell in graph.nodes:
+            if cell != source:
+                expected = theirs[cell] + 1 if cell in reached else 0.0
+                assert ours[cell] == pytest.approx(expected), (source, cell)
+
+
+def test_congestion_is_at_most_one_and_reaches_it_on_the_busiest_cells() -> None:
+    from harness_icmapf.traffic import CONGESTION_QUANTILE, congestion
+
+    g = random_grid(3, size=20)
+    crowded = congestion(g, 3.0)
+    free = [crowded[g.index((r, c))] for r in range(g.height) for c in range(g.width) if g.is_free((r, c))]
+    assert max(crowded) == 1.0 and min(free) > 0
+    assert sum(x == 1.0 for x in free) >= (1 - CONGESTION_QUANTILE) * len(free)
+
+
+@pytest.mark.parametrize("seed", [4, 5])
+def test_planning_alone_with_congestion_takes_a_cheapest_route_as_networkx_finds_it(seed: int) -> None:
+    import networkx as nx
+
+    from harness_icmapf.traffic import highway_path
+
+    g = random_grid(seed, size=14)
+    graph = weighted_digraph(g, 3.0, busy=2.0)
+    rng = random.Random(seed)
+    cells = [g.cell(i) for i in graph.nodes]
+    for _ in range(20):
+        start, goal = rng.sample(cells, 2)
+        path = highway_path(g, start, goal, 3.0, salt=seed, busy=2.0)
+        try:
+            best = nx.dijkstra_path_length(graph, g.index(start), g.index(goal))
+        except nx.NetworkXNoPath:
+            assert path is None
+            continue
+        assert path is not None and path[0] == start and path[-1] == goal
+        cost = sum(graph[g.index(a)][g.index(b)]["weight"] for a, b in zip(path, path[1:]))
+        assert cost == pytest.approx(best)
+
+
+def test_congestion_below_zero_is_refused() -> None:
+    with pytest.raises(HarnessError, match="^--param planner=st-astar:congestion=-1: "):
+        ICMAPF(planner="st-astar:congestion=-1")
+
+
 def test_the_highway_weight_is_refused_below_one() -> None:
     with pytest.raises(HarnessError, match="^--param planner=st-astar:highway=0.5: "):
         ICMAPF(planner="st-astar:highway=0.5")
