@@ -81,7 +81,7 @@ class ICMAPF(Solver):
             choices=tuple(r.value for r in Reentry),
         ),
         "planner": Parameter(
-            "st-astar:highway=3,congestion=1",
+            "st-astar:highway=10,congestion=1",
             "single-agent planner used by S1 and S4: NAME or NAME:KEY=VALUE,KEY=VALUE with its parameters"
             " (see `harness plugins NAME`)",
         ),
