@@ -99,7 +99,7 @@ def missing_and_dead_nodes() -> dict[str, Any]:
     from harness.errors import HarnessError
     from harness_icmapf import ros_agents
 
-    ros_agents.ANSWER_S = 3.0
+    ros_agents.ANSWER_S = 15.0  # long enough for four nodes to start on a loaded machine (3 s was not, in CI)
     command = [sys.executable, "-m", "harness_icmapf.agent_node", "--namespace"]
     four = [subprocess.Popen([*command, f"robot{r + 1}"], stdout=subprocess.DEVNULL) for r in range(4)]
     said = {}
@@ -202,7 +202,7 @@ def test_agent_nodes_started_on_the_robots_serve_run_after_run(ros_loopback: Loo
 
 def test_a_missing_or_dead_agent_node_is_one_clear_error(ros_loopback: Loopback) -> None:
     said = ros_loopback.run(missing_and_dead_nodes, timeout=120)
-    assert said["missing"] == "transport=ros: the agent node of robot5 did not answer in 3 s"
+    assert said["missing"] == "transport=ros: the agent node of robot5 did not answer in 15 s"
     assert said["dead"] == "transport=ros: the agent node of robot3 exited (-9)"
 
 
