@@ -126,13 +126,12 @@ class Child:
         return json.loads(lines[-1][len(_RESULT) :])
 
     def stop(self) -> None:
-        """Kills the child, and with ``group`` its whole process group."""
-        if self.process.poll() is not None:
-            return
+        """Kills the child, and with ``group`` its whole process group: also once the child has
+        exited, as a process it left behind may still hold its output open."""
         try:
             if self.group:
                 os.killpg(self.process.pid, signal.SIGKILL)
-            else:
+            elif self.process.poll() is None:
                 self.process.kill()
         except ProcessLookupError:
             pass

@@ -176,9 +176,13 @@ def main(argv: Sequence[str] | None = None) -> None:
             executor.spin_once(timeout_sec=0.1)
         node.out.wait_for_all_acked(Duration(seconds=1))  # the last answer reaches the coordinator first
     finally:
-        executor.shutdown()
-        node.node.destroy_node()
-        context.try_shutdown()
+        executor.shutdown(timeout_sec=1.0)
+        # The process ends here without destroying its node: after a SIGTERM, rclpy's destroy_node once
+        # spun for good in CI waiting for the node's handle (holding the GIL), and the node dies with
+        # the process anyway.
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(0)
 
 
 if __name__ == "__main__":
