@@ -22,6 +22,7 @@ KIND_MEANINGS = {
     "occupancy": "where nearby agents are, to step aside from (IC-MAPF's yield tier)",
     "wait": "the conflict cell a wait is ordered for: another agent's state at the conflict (IC-MAPF's wait tier)",
     "joint-window": "other agents' reservations inside a short window planned jointly (IC-MAPF's joint tier)",
+    "guided-route": "other agents' states a route handed to a deferred agent was planned around (IC-MAPF's re-entry)",
     "reservation": "earlier agents' whole paths, planned around in order (prioritized planning)",
     "constraint": "the cells and timesteps of the constraints on the recipient (CBS)",
     "fov": "what an agent senses around it",

@@ -297,6 +297,18 @@ def test_reserved_path_blocks_swaps_and_resting_cell() -> None:
     assert space_time_astar(grid("...", ".@."), (0, 1), (1, 2), _reserved(grid("...", ".@."))) is None
 
 
+def test_a_cell_unblocked_for_good_keeps_its_time_bounded_blocks() -> None:
+    g = grid(".....")
+    table = ReservationTable(g)
+    table.block_from((0, 2), 0)  # an agent parked on the only way through
+    assert space_time_astar(g, (0, 0), (0, 4), table) is None
+    table.block_vertex((0, 2), 3)
+    table.unblock_from((0, 2))  # it leaves; someone still passes at t=3
+    assert table.is_free((0, 2), 0) and not table.is_free((0, 2), 3)
+    path = space_time_astar(g, (0, 0), (0, 4), table)
+    assert path is not None and len(path) - 1 == 4 and path[3] != (0, 2)
+
+
 def _reserved(g: GridMap) -> ReservationTable:
     table = ReservationTable(g)
     table.reserve_path([(0, 2), (0, 1), (0, 0)])

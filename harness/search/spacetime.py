@@ -94,6 +94,11 @@ class ReservationTable:
         if t > self.horizon:
             self.horizon = t
 
+    def unblock_from(self, cell: Cell) -> None:
+        """Undo ``block_from`` on ``cell`` (an agent parked there leaves); its
+        time-bounded blocks stay."""
+        self._forever.pop(cell[0] * self.grid.width + cell[1], None)
+
     def require_vertex(self, cell: Cell, t: int) -> None:
         """The agent must be at ``cell`` at ``t`` (a positive constraint: CBS's
         disjoint splitting), so it is barred from every other cell then."""

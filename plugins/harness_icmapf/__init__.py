@@ -28,7 +28,7 @@ from .planner import SpaceTimeAStar
 from .settings import Policy, Reentry, Settings
 from .tiers import DEFAULT_TIERS, TIER_ORDER, TIERS, Tier
 
-__version__ = "0.4.0"
+__version__ = "0.5.0"
 __all__ = ["ICMAPF", "TIER_ORDER", "TIERS", "Settings", "SpaceTimeAStar", "Tier"]
 
 
@@ -74,10 +74,11 @@ class ICMAPF(Solver):
         "tiers": Parameter(",".join(DEFAULT_TIERS), f"tiers in the order tried, a subset of {','.join(TIER_ORDER)}"),
         "try_other": Parameter(True, "if every tier fails for the selected agent, try them for the other one"),
         "reenter": Parameter(
-            Reentry.LAST_AFTER.value,
-            "deferred agents re-enter at time 0 ('start'), once the others are done ('after'), as soon as"
-            " clear of them ('when-clear'), or at time 0 but when clear in the last phase ('start-last-after');"
-            " the last two add final phases",
+            Reentry.GUIDED.value,
+            "deferred agents re-enter one at a time on routes planned around every other plan ('guided'),"
+            " at time 0 ('start'), once the others are done ('after'), as soon as clear of them"
+            " ('when-clear'), or at time 0 but when clear in the last phase ('start-last-after');"
+            " guided, when-clear and start-last-after add final phases",
             choices=tuple(r.value for r in Reentry),
         ),
         "planner": Parameter(

@@ -5,7 +5,8 @@ It holds the global view (every plan, and their conflicts in a
 ``ConflictBook``). Agents get other-agent information only as disclosures it
 makes through the ledger: the conflict cell of a wait, the cells of S4.1, short
 sub-paths of conflicting agents (S4.2), local occupancy for a yield (S4.0), and
-the states a local joint planner is given (S4.3). Every candidate repair is
+the states a local joint planner is given (S4.3), and the states a deferred
+agent's guided route was planned around (``guided.py``). Every candidate repair is
 re-simulated against all other agents before it is committed; S4.1 and S4.2
 are rehearsed first on a ``StandIn``, which tells no agent anything.
 """
@@ -26,11 +27,12 @@ from harness.search import DeadlineExceeded
 
 from .agent import Agent, AgentView, Alert, Planning, plan_all_alone
 from .detect import Conflict, ConflictBook, Occupancy, Passing, at, rest_time
+from .guided import GUIDED_KIND, GuidedReentry
 from .repair import Item, Repair, Told, manhattan
 from .settings import Policy, Reentry, Settings
 from .tiers import WaitTier
 
-#: Most final phases (start-last-after, when-clear) after ``phases``.
+#: Most final phases (``Reentry.has_final_phases``) after ``phases``.
 FINAL_PHASES = 3
 
 
@@ -40,6 +42,7 @@ class Entry(Enum):
     AT_START = "start"  # from time 0
     AFTER_OTHERS = "after"  # once every other agent rests
     WHEN_CLEAR = "when-clear"  # at the first timestep its plan alone meets no settled agent on the move
+    GUIDED = "guided"  # one at a time, on a route planned around every other plan
 
 
 class StandIn(Agent):
@@ -118,8 +121,8 @@ class Coordinator:
         self.occupancy = Occupancy(paths)
         self.book = ConflictBook(self.occupancy)
         self.stats["initial_conflicts"] = len(self.book.conflicts())
-        # start-last-after, when-clear: up to FINAL_PHASES final phases for agents the last one could not settle.
-        finals = FINAL_PHASES if self.settings.reenter in (Reentry.LAST_AFTER, Reentry.WHEN_CLEAR) else 0
+        # Up to FINAL_PHASES final phases for agents the last one could not settle (``has_final_phases``).
+        finals = FINAL_PHASES if self.settings.reenter.has_final_phases else 0
         for phase in range(1, self.settings.phases + 1 + finals):
             self.stats["phases"] = phase
             self.scale = min(phase, self.settings.phases)
@@ -157,15 +160,20 @@ class Coordinator:
             return Entry.AFTER_OTHERS if (phase - phases) % 2 == 1 else Entry.AT_START
         if reenter is Reentry.AFTER_OTHERS:
             return Entry.AFTER_OTHERS
+        if reenter is Reentry.GUIDED:
+            return Entry.GUIDED
         if reenter is Reentry.WHEN_CLEAR or (reenter is Reentry.LAST_AFTER and phase == phases):
             return Entry.WHEN_CLEAR
         return Entry.AT_START
 
     def _reintroduce(self, entry: Entry) -> None:
-        """Phase 2+: deferred agents plan alone again and start from time 0, once
-        the others are done, or as soon as their plans alone are clear of the
-        settled agents."""
+        """Phase 2+: deferred agents re-enter on guided routes, or plan alone
+        again and start from time 0, once the others are done, or as soon as
+        their plans alone are clear of the settled agents."""
         deferred = sorted(self.deferred)
+        if entry is Entry.GUIDED:
+            self._reenter_guided(deferred)
+            return
         if entry is Entry.WHEN_CLEAR:
             self._reenter_when_clear(deferred)
         else:
@@ -202,6 +210,25 @@ class Coordinator:
                 self._commit(agent, path, count=False)
                 passing.add(path)
                 horizon = max(horizon, len(path))
+
+    def _reenter_guided(self, deferred: list[int]) -> None:
+        """Each deferred agent, in turn, is given a route around every other
+        plan (``GuidedReentry``) that rests by the latest arrival a repair may
+        make, and told the states it was planned around; one with no such
+        route stays deferred, parked at its start, for the next phase."""
+        guide = GuidedReentry(self.grid, self.occupancy)
+        for agent in deferred:
+            latest = self.occupancy.horizon() - 1 + self.settings.max_wait * self.scale
+            ends = (self.instance.starts[agent], self.instance.goals[agent])
+            found = guide.route(agent, ends, latest, self.deadline)
+            if found is None:
+                continue
+            route, items = found
+            if items:
+                self._alert_time = 0  # told before it sets out
+                self.disclose(agent, GUIDED_KIND, items)
+            self._commit(agent, route, count=False)
+            self.deferred.discard(agent)
 
     def _first_met(self, agent: int, path: list[Cell], horizon: int) -> tuple[int, Cell, int] | None:
         """The first collision of ``path`` with an agent on the move (one resting

@@ -75,7 +75,8 @@ class SpaceTimeAStar(Planner):
     def plan(self, grid: GridMap, request: PlanRequest, deadline: float | None) -> list[Cell] | None:
         weight, busy = self.params["highway"], self.params["congestion"]
         if (weight > 1 or busy > 0) and _alone(request):
-            return highway_path(grid, request.start, request.target, weight, _salt(request), busy)
+            salt = ends_salt(request.start, request.target)
+            return highway_path(grid, request.start, request.target, weight, salt, busy)
         return space_time_astar(
             grid,
             request.start,
@@ -86,7 +87,7 @@ class SpaceTimeAStar(Planner):
             max_time=request.max_time,
             deadline=deadline,
             allowed=None if request.region is None else box_cells(grid, request.region),
-            salt=_salt(request),
+            salt=ends_salt(request.start, request.target),
         )
 
 
@@ -94,6 +95,7 @@ def _alone(request: PlanRequest) -> bool:
     return not request.forbidden and not request.moving and request.region is None and request.max_time is None
 
 
-def _salt(request: PlanRequest) -> int:
-    (r0, c0), (r1, c1) = request.start, request.target
+def ends_salt(start: Cell, target: Cell) -> int:
+    """The tie-breaking salt of a search between these ends (the same for the agent and the coordinator)."""
+    (r0, c0), (r1, c1) = start, target
     return ((r0 * 7919 + c0) * 104729 + r1 * 1299709 + c1) & 0xFFFFFFFF

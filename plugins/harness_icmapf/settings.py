@@ -24,6 +24,12 @@ class Reentry(Enum):
     AFTER_OTHERS = "after"  # once every other agent has come to rest
     LAST_AFTER = "start-last-after"  # from time 0; in the last phase when clear; then final phases
     WHEN_CLEAR = "when-clear"  # as soon as the plan alone meets no settled agent on the move; then final phases
+    GUIDED = "guided"  # one at a time on a route planned around the settled agents; then final phases
+
+    @property
+    def has_final_phases(self) -> bool:
+        """Whether agents the last phase could not settle get final phases (``FINAL_PHASES``)."""
+        return self in (Reentry.LAST_AFTER, Reentry.WHEN_CLEAR, Reentry.GUIDED)
 
 
 @dataclass(frozen=True)

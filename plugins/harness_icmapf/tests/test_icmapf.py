@@ -141,8 +141,9 @@ def test_a_deadlock_is_broken_by_deferral() -> None:
     assert stats["deferred"] == 1 and stats["phases"] == 2
     single, _, single_stats = solve(inst, phases=1, reenter="start", **PAPER)
     assert single.status == "unsolved" and single_stats["deferred"] == 1
-    # start-last-after (the default) adds a final phase for what the last one could not settle,
-    # re-entered once the others rest: makespan spent instead of information.
+    # guided (the default) adds final phases for what the last phase could not settle, as
+    # start-last-after and when-clear do; the first re-enters it once the others rest:
+    # makespan spent instead of information.
     late, _, late_stats = solve(inst, phases=1, **PAPER)
     assert late.status == "solved" and late_stats["phases"] == 2
     assert len(late.paths[0]) > len(output.paths[0])
@@ -713,7 +714,7 @@ def test_in_the_last_phase_a_deferred_agent_starts_once_its_plan_alone_is_clear(
     # it is told the state that held it back, one IU, as a wait is.
     g = grid("@@@@@@@@@.@@@", ".............")
     inst = instance(g, [(0, 9), (1, 12)], [(1, 1), (1, 0)])
-    output, ledger, stats = solve(inst, phases=2, **PAPER)
+    output, ledger, stats = solve(inst, phases=2, reenter="start-last-after", **PAPER)
     assert output.status == "solved" and stats["deferred"] == 1 and stats["phases"] == 2
     (held,) = [d for d in ledger if d.kind == "wait"]
     assert held.recipient == 0 and held.information_units == 1 and int(held.items[0][0]) == 1
@@ -729,6 +730,7 @@ def test_in_the_last_phase_a_deferred_agent_starts_once_its_plan_alone_is_clear(
     [
         ("start-last-after", ["start", "when-clear", "after", "start", "after"]),
         ("when-clear", ["when-clear", "when-clear", "after", "start", "after"]),
+        ("guided", ["guided", "guided", "after", "start", "after"]),
         ("start", ["start", "start"]),
         ("after", ["after", "after"]),
     ],
@@ -740,5 +742,5 @@ def test_how_deferred_agents_re_enter_phase_by_phase(reenter: str, entries: list
     coordinator = Coordinator(
         corridor_swap(3), SpaceTimeAStar(), InformationLedger(2), solver.settings, 0, float("inf"), {}
     )
-    finals = FINAL_PHASES if reenter in ("start-last-after", "when-clear") else 0
+    finals = FINAL_PHASES if reenter in ("start-last-after", "when-clear", "guided") else 0
     assert [coordinator._entry(phase).value for phase in range(2, 4 + finals)] == entries
