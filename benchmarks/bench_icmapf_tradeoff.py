@@ -53,6 +53,7 @@ SETTINGS: dict[str, dict[str, Any]] = {
     "max_wait 16": {"max_wait": 16},
     "no wait tier": {"tiers": "static,yield,dynamic,joint"},
     "reenter when-clear": {"reenter": "when-clear"},
+    "0.4.0's re-entry": {"reenter": "start-last-after"},
 }
 FIGURES = Path(__file__).parent / "figures"
 
