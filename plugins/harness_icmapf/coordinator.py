@@ -216,7 +216,7 @@ class Coordinator:
         plan (``GuidedReentry``) that rests by the latest arrival a repair may
         make, and told the states it was planned around; one with no such
         route stays deferred, parked at its start, for the next phase."""
-        guide = GuidedReentry(self.grid, self.occupancy)
+        guide = GuidedReentry(self.grid, self.occupancy, len(deferred))
         for agent in deferred:
             latest = self.occupancy.horizon() - 1 + self.settings.max_wait * self.scale
             ends = (self.instance.starts[agent], self.instance.goals[agent])

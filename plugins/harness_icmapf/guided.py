@@ -44,10 +44,15 @@ from .repair import Item
 
 #: The ledger kind of what a guided route states about other agents.
 GUIDED_KIND = "guided-route"
-#: A told search stops short of this many states (a search each): on
-#: random-64-64-20 scenario 1 at 512 agents, with no bound, 214 routes took
-#: 10,690 searches, and the run 62.9 s against 22.1 s, for 0.8 % fewer IU.
-TOLD_MOST = 16
+#: A told search stops short of this many states (a search each), shared
+#: evenly by the routes of one re-entry, each allowed ``TOLD_LEAST`` at least:
+#: on random-64-64-20 scenario 1 at 512 agents, with no bound, 214 routes took
+#: 10,690 searches, and the run 62.9 s against 22.1 s with 16 each, for 0.8 %
+#: fewer IU; on the warehouse at 128 agents, where few agents re-enter on long
+#: routes, 16 each gave 243, 206 and 251 IU on scenario 1 and generated seeds 9
+#: and 11 against 204, 115 and 177 with no bound.
+TOLD_SEARCHES = 1024
+TOLD_LEAST = 16
 
 
 class Meeting(Enum):
@@ -63,8 +68,9 @@ class GuidedReentry:
     agents', the routes handed out before, and the deferred agents still parked
     at their starts."""
 
-    def __init__(self, grid: GridMap, occupancy: Occupancy) -> None:
+    def __init__(self, grid: GridMap, occupancy: Occupancy, routes: int) -> None:
         self.grid, self.occupancy = grid, occupancy
+        self.told_most = max(TOLD_LEAST, TOLD_SEARCHES // max(routes, 1))
         self.table = ReservationTable(grid)
         for path in occupancy.paths:
             self.table.reserve_path(path)
@@ -86,7 +92,7 @@ class GuidedReentry:
             self.table.block_from(start, 0)
             return None
         items = stepped_around(self.grid, self.occupancy, agent, route)
-        told = self._told(agent, ends, latest, deadline, min(len(items), TOLD_MOST))
+        told = self._told(agent, ends, latest, deadline, min(len(items), self.told_most))
         if told is not None:
             route, items = told
         self.table.reserve_path(route)

@@ -94,10 +94,10 @@ def test_a_guided_route_is_a_shortest_one_around_every_plan_told_the_fewer_state
     others = {b: random_walk(rng, g, ends[1 + b], rng.randrange(0, 9)) for b in range(1, 4)}
     paths = [[start]] + [others[b] for b in (1, 2, 3)]
     latest = 14
-    full = GuidedReentry(g, Occupancy(paths))
+    full = GuidedReentry(g, Occupancy(paths), 1)
     full.table.unblock_from(start)
     around = full._search(full.table, start, goal, latest, float("inf"))
-    found = GuidedReentry(g, Occupancy(paths)).route(agent, (start, goal), latest, float("inf"))
+    found = GuidedReentry(g, Occupancy(paths), 1).route(agent, (start, goal), latest, float("inf"))
     expected = earliest_rest(g, start, goal, list(others.values()), latest)
     if expected is None:
         assert found is None and around is None
