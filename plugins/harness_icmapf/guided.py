@@ -23,9 +23,9 @@ fewer of:
   last pass through the goal before the route comes to rest there;
 - the states a search under told states alone needs (``GuidedReentry._told``):
   starting from none, the first state of another plan its route meets is added
-  until the route meets none. Under them alone the agent's own search finds
-  that route, and that route is the shortest around every plan, since it is
-  shortest under a subset of their states.
+  until the route meets none. Under them alone the space-time search the
+  agent's planner runs under constraints finds that route, and it is as short
+  as any route around every plan, being shortest under a subset of their states.
 
 The agent adopts the route as its plan.
 """
@@ -44,9 +44,9 @@ from .repair import Item
 
 #: The ledger kind of what a guided route states about other agents.
 GUIDED_KIND = "guided-route"
-#: A told search stops short of this many states (a search each), shared
-#: evenly by the routes of one re-entry, each allowed ``TOLD_LEAST`` at least:
-#: on random-64-64-20 scenario 1 at 512 agents, with no bound, 214 routes took
+#: Told searches (``GuidedReentry._told``, one search per state told) one
+#: re-entry may run, shared evenly by its routes, each allowed ``TOLD_LEAST``
+#: at least: on random-64-64-20 scenario 1 at 512 agents, with no bound, 214 routes took
 #: 10,690 searches, and the run 62.9 s against 22.1 s with 16 each, for 0.8 %
 #: fewer IU; on the warehouse at 128 agents, where few agents re-enter on long
 #: routes, 16 each gave 243, 206 and 251 IU on scenario 1 and generated seeds 9
@@ -79,9 +79,10 @@ class GuidedReentry:
         self, agent: int, ends: tuple[Cell, Cell], latest: int, deadline: float
     ) -> tuple[list[Cell], list[Item]] | None:
         """The shortest route from ``ends[0]`` at time 0 to ``ends[1]`` that
-        meets no other plan and rests by ``latest``, with the states it states
-        (the fewer of ``stepped_around`` and ``_told``); from now on every later
-        route avoids it. None when there is none, the agent still parked."""
+        meets no other plan and rests by ``latest``, with the other agents'
+        states it is told with it (the fewer of ``stepped_around`` and
+        ``_told``); every later route avoids it. None when there is none, the
+        agent still parked."""
         start, goal = ends
         self.table.unblock_from(start)
         for other, rest in self.occupancy.resting_at(start).items():

@@ -24,7 +24,7 @@ class Reentry(Enum):
     AFTER_OTHERS = "after"  # once every other agent has come to rest
     LAST_AFTER = "start-last-after"  # from time 0; in the last phase when clear; then final phases
     WHEN_CLEAR = "when-clear"  # as soon as the plan alone meets no settled agent on the move; then final phases
-    GUIDED = "guided"  # one at a time on a route planned around the settled agents; then final phases
+    GUIDED = "guided"  # one at a time on a route planned around every other plan; then final phases
 
     @property
     def has_final_phases(self) -> bool:
