@@ -31,9 +31,17 @@ ros_loopback = ros.ros_loopback
 #: Seven agents on the builtin 8x8 maze, generated with seed 6: with every tier on, each resolves a
 #: conflict (wait 1, yield 1, static 2, dynamic 1, joint 1), so every request of the wire is exercised;
 #: S1 follows the traffic rules without congestion (with it, the maze's S1 plans differ and not every
-#: tier fires; the defaults over ROS are checked by the test of nodes already running); 21 alerts, 150 IU.
+#: tier fires; the defaults over ROS are checked by the test of nodes already running); deferred agents
+#: re-enter as in 0.4.0 (with guided re-entry the joint tier does not fire here); 21 alerts, 150 IU.
 MAZE = ("maze-8-8", 7, 6)
-EVERY_TIER = {"tiers": "wait,yield,static,dynamic,joint", "planner": "st-astar:highway=3"}
+EVERY_TIER = {
+    "tiers": "wait,yield,static,dynamic,joint",
+    "planner": "st-astar:highway=3",
+    "reenter": "start-last-after",
+}
+#: Eight agents on the builtin maze, seed 5: under the defaults five are deferred and two of them
+#: re-enter on guided routes (``guided-route`` alerts, 3 IU); 34 alerts, 458 IU.
+GUIDED_MAZE = ("maze-8-8", 8, 5)
 
 
 def _maze() -> Instance:
@@ -53,10 +61,19 @@ def _record(ledger: InformationLedger) -> list[list[Any]]:
 
 def every_tier_over_ros() -> dict[str, Any]:
     """The maze instance planned with agent nodes (a test body, in the namespace), and what each node heard."""
+    return _over_ros(_maze(), EVERY_TIER)
+
+
+def guided_over_ros() -> dict[str, Any]:
+    """``GUIDED_MAZE`` under the defaults, planned with agent nodes (a test body, in the namespace)."""
+    return _over_ros(plugins.DATASETS.get("builtin")().generated(*GUIDED_MAZE), {})
+
+
+def _over_ros(instance: Instance, params: dict[str, Any]) -> dict[str, Any]:
     from harness_icmapf import ICMAPF
     from harness_icmapf.ros_agents import AgentNodes
 
-    instance, solver = _maze(), ICMAPF(**EVERY_TIER)
+    solver = ICMAPF(**params)
     ledger, stats = InformationLedger(len(instance.starts)), {}
     context = SolveContext(ledger=ledger, seed=0, deadline=time.monotonic() + 120, stats=stats, time_limit=120)
     nodes = AgentNodes(instance, solver.params["planner"], context.deadline, spawn=True)
@@ -185,6 +202,19 @@ def test_every_tier_over_ros_plans_as_in_process_and_each_node_heard_its_ledger_
     assert sum(h["information_units"] for h in heard) == ledger.information_units == 150
     assert sum(h["alerts"] for h in heard) == len(ledger) == 21
     assert got["exited"] == [0] * 7
+
+
+def test_guided_routes_over_ros_plan_as_in_process_and_each_node_heard_its_share(ros_loopback: Loopback) -> None:
+    got = ros_loopback.run(guided_over_ros, timeout=150)
+    output, ledger, _ = _solve(plugins.DATASETS.get("builtin")().generated(*GUIDED_MAZE))
+    assert output.status == "solved"
+    assert got["paths"] == [[list(c) for c in p] for p in output.paths]
+    assert got["ledger"] == _record(ledger)
+    guided = [d for d in ledger if d.kind == "guided-route"]
+    assert len(guided) == 2 and sum(d.information_units for d in guided) == 3
+    for agent, counted in enumerate(got["heard"]):
+        assert counted["by_kind"] == _by_kind(ledger.addressed_to(agent))
+    assert got["exited"] == [0] * 8
 
 
 def test_agent_nodes_started_on_the_robots_serve_run_after_run(ros_loopback: Loopback) -> None:
