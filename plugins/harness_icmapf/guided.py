@@ -38,7 +38,7 @@ from harness.model import Cell, GridMap
 from harness.search import ReservationTable, space_time_astar
 from harness.search.spacetime import INFINITY
 
-from .detect import Occupancy, at, rest_time
+from .detect import Occupancy, at
 from .planner import ends_salt
 from .repair import Item
 
@@ -130,21 +130,15 @@ class GuidedReentry:
 
 
 def first_met(occupancy: Occupancy, agent: int, route: list[Cell]) -> tuple[Meeting, Item, int] | None:
-    """The route's first meeting with another agent's plan: how, that agent's
-    state (a resting one stamped with when it came to rest), and the timestep."""
-    rest = rest_time(route)
-    for t in range(max(occupancy.horizon(), len(route)) + 1):
-        cell = at(route, t)
-        for other in occupancy.cells.get((cell, t), ()):
-            if other != agent:
-                return Meeting.VERTEX, (other, *cell, t), t
-        for other, since in occupancy.resting_at(cell).items():
-            if other != agent and t >= since:
-                return Meeting.REST, (other, *cell, since), t
-        if t < rest and route[t + 1] != cell:
-            for other in occupancy.moves.get((t, route[t + 1], cell), ()):
-                if other != agent:
-                    return Meeting.SWAP, (other, *route[t + 1], t), t
+    """The route's first meeting with another agent's plan (``Occupancy.iter_collisions``):
+    how, that agent's state (a resting one stamped with when it came to rest), and the timestep."""
+    for t, cell, other in occupancy.iter_collisions(agent, route, 0, max(occupancy.horizon(), len(route))):
+        if cell != at(route, t):  # it reports a swap at the cell the route moves into
+            return Meeting.SWAP, (other, *cell, t), t
+        since = occupancy.resting_at(cell).get(other)
+        if since is not None and t >= since:
+            return Meeting.REST, (other, *cell, since), t
+        return Meeting.VERTEX, (other, *cell, t), t
     return None
 
 

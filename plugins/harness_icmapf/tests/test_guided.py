@@ -14,14 +14,10 @@ from harness.testing import grid, instance
 from harness.testing import solve as run_solver
 from harness.validate import validate
 from harness_icmapf import ICMAPF
-from harness_icmapf.detect import Occupancy, rest_time
+from harness_icmapf.detect import Occupancy, at, rest_time
 from harness_icmapf.guided import GUIDED_KIND, GuidedReentry
 
 PAPER = {"tiers": "yield,static,dynamic,joint"}
-
-
-def at(path: list[Cell], t: int) -> Cell:
-    return path[min(t, len(path) - 1)]
 
 
 def free(path: list[Cell], others: list[list[Cell]], t: int) -> bool:
