@@ -23,6 +23,7 @@ KIND_MEANINGS = {
     "wait": "the conflict cell a wait is ordered for: another agent's state at the conflict (IC-MAPF's wait tier)",
     "joint-window": "other agents' reservations inside a short window planned jointly (IC-MAPF's joint tier)",
     "guided-route": "other agents' states a route handed to a deferred agent was planned around (IC-MAPF's re-entry)",
+    "joint-step": "other agents' states a path from IC-MAPF's joint step (PIBT, every agent at once) steps around",
     "reservation": "earlier agents' whole paths, planned around in order (prioritized planning)",
     "constraint": "the cells and timesteps of the constraints on the recipient (CBS)",
     "fov": "what an agent senses around it",

@@ -160,7 +160,7 @@ def random_task(
     return g, free, start, goal
 
 
-@pytest.mark.parametrize("seed", range(120))
+@pytest.mark.parametrize("seed", range(300))
 def test_space_time_astar_matches_breadth_first_reference(seed: int) -> None:
     rng = random.Random(seed)
     task = random_task(rng, 5, 6, 0.2)
@@ -186,13 +186,21 @@ def test_space_time_astar_matches_breadth_first_reference(seed: int) -> None:
         cell, t = rng.choice(free), rng.randint(3, 12)
         forever[cell] = t
         table.block_from(cell, t)
+    for _ in range(rng.choice((0, 0, 1, 3))):  # agents coming to rest early: the search goes around them
+        cell, t = rng.choice(free), rng.randint(0, 4)
+        if cell != start or t > 0:
+            forever[cell] = min(t, forever.get(cell, t))
+            table.block_from(cell, t)
     park = rng.random() < 0.7
     rest_after = -1
     if park and rng.random() < 0.4:
         rest_after = rng.randint(0, 10)  # a length constraint: come to rest only after this
         table.forbid_rest_until(rest_after)
-    path = space_time_astar(g, start, goal, table, park=park)
+    latest = rng.choice((None, None, rng.randint(0, 14)))
+    path = space_time_astar(g, start, goal, table, park=park, max_time=latest)
     expected = reference_arrival(g, start, goal, vertex, edges, forever, park, horizon=60, rest_after=rest_after)
+    if expected is not None and latest is not None and expected > latest:
+        expected = None  # no arrival by the latest allowed
     if expected is None:
         assert path is None
         return

@@ -10,6 +10,7 @@ from .astar import astar
 from .conflicts import Conflict, ConflictKind, detect, rest_time
 from .distance import distance_map, distance_table
 from .mdd import mdd, mdd_indices
+from .pibt import pibt
 from .prioritized import plan_in_order
 from .spacetime import DeadlineExceeded, ReservationTable, space_time_astar
 
@@ -24,6 +25,7 @@ __all__ = [
     "distance_table",
     "mdd",
     "mdd_indices",
+    "pibt",
     "plan_in_order",
     "rest_time",
     "space_time_astar",

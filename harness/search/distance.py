@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from collections import deque
+from collections.abc import Set as AbstractSet
 
 import numpy as np
 
@@ -11,7 +12,7 @@ from ..model import Cell, GridMap
 UNREACHABLE = -1
 
 
-def _breadth_first(grid: GridMap, goal: Cell) -> list[int]:
+def _breadth_first(grid: GridMap, goal: Cell, walls: AbstractSet[int] = frozenset()) -> list[int]:
     # A deque over the grid's neighbour lists: faster here than a numpy
     # wavefront (one vectorised step per ring), whose per-ring overhead dominates.
     width = grid.width
@@ -27,7 +28,7 @@ def _breadth_first(grid: GridMap, goal: Cell) -> list[int]:
         here = pop()
         ring = dist[here] + 1
         for there in neighbors[here]:
-            if dist[there] < 0:
+            if dist[there] < 0 and there not in walls:
                 dist[there] = ring
                 push(there)
     return dist
@@ -46,6 +47,14 @@ def distance_table(grid: GridMap, goal: Cell) -> list[int]:
         table = _breadth_first(grid, key)
         cache[key] = table
     return table
+
+
+def distance_table_around(grid: GridMap, goal: Cell, walls: AbstractSet[int]) -> list[int]:
+    """``distance_table`` through no flat index in ``walls``: exact for a search
+    that can never enter them (cells blocked for good from before its first
+    move), where the plain table would send it towards each one and around.
+    Not cached: the walls differ from one search to the next."""
+    return _breadth_first(grid, (int(goal[0]), int(goal[1])), walls)
 
 
 def distance_map(grid: GridMap, goal: Cell) -> np.ndarray:

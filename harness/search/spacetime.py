@@ -17,7 +17,7 @@ from collections.abc import Set as AbstractSet
 from typing import TYPE_CHECKING, NamedTuple
 
 from ..model import Cell, GridMap
-from .distance import distance_table
+from .distance import distance_table, distance_table_around
 
 if TYPE_CHECKING:
     from .timeline import SoftObstacles
@@ -268,7 +268,7 @@ def _prepare(
         return None
     width, cells = grid.width, grid.height * grid.width
     source, target = start[0] * width + start[1], goal[0] * width + goal[1]
-    h = distance_table(grid, goal)
+    h = _heuristic(grid, goal, table, start_time, source)
     if h[source] < 0:
         return None
     earliest_rest = start_time
@@ -288,6 +288,17 @@ def _prepare(
     if park and table.latest_rest < limit:
         limit = table.latest_rest  # no arrival later than this counts
     return _Plan(source, target, h, earliest_rest, pins, guides, settle, limit)
+
+
+def _heuristic(grid: GridMap, goal: Cell, table: ReservationTable, start_time: int, source: int) -> list[int]:
+    """Distances to ``goal`` around the cells blocked for good by the first move
+    (agents parked or at rest there), which no path can enter; the plain
+    distances when there are none. Around many parked agents (deferred ones
+    waiting at their starts) the plain table would lead the search into every
+    dead end they close."""
+    forever = table.hard_tables()[2]
+    walls = {cell for cell, since in forever.items() if since <= start_time + 1 and cell != source}
+    return distance_table_around(grid, goal, walls) if walls else distance_table(grid, goal)
 
 
 def _landmarks_ahead(table: ReservationTable, start_time: int, source: int) -> dict[int, int] | None:
@@ -373,10 +384,14 @@ def _expand(
             if ((nt if nt < settle else settle) * stride + node) in closed:
                 continue
             g_left = h[there]
+            if g_left < 0:
+                continue  # the goal is out of reach from there
             if earliest_rest - nt > g_left:
                 g_left = earliest_rest - nt
             if node == early and g_left < 1:
                 g_left = 1  # it has to step off and back on
+            if nt + g_left > limit:
+                continue  # it cannot arrive by the limit
             if salt is None:
                 order = there
             else:  # a cheap integer hash of (cell, salt)

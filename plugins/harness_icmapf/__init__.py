@@ -81,6 +81,13 @@ class ICMAPF(Solver):
             " guided, when-clear and start-last-after add final phases",
             choices=tuple(r.value for r in Reentry),
         ),
+        "together_share": Parameter(
+            0.5,
+            "once more than this share of the agents is deferred, stop repairing and step every agent at once"
+            " (PIBT; settled agents keep to their plans where they can); 1 never",
+            minimum=0.0,
+            maximum=1.0,
+        ),
         "planner": Parameter(
             "st-astar:highway=10,congestion=1",
             "single-agent planner used by S1 and S4: NAME or NAME:KEY=VALUE,KEY=VALUE with its parameters"
@@ -119,6 +126,7 @@ class ICMAPF(Solver):
             figure="strategy-usage",
             axis="deferred agents",
         ),
+        Statistic("moved_together", "agents handed a path by the joint step (together_share), 0 if it did not run"),
         Statistic("phases", "phases run (each reintroduces the agents deferred in the one before)"),
         Statistic("repairs", "repairs committed"),
         Statistic("iterations", "conflicts taken up (one repair or one deferral each)"),

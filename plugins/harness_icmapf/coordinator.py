@@ -31,6 +31,7 @@ from .guided import GUIDED_KIND, GuidedReentry
 from .repair import Item, Repair, Told, manhattan
 from .settings import Policy, Reentry, Settings
 from .tiers import WaitTier
+from .together import JOINT_STEP_KIND, move_together
 
 #: Most final phases (``Reentry.has_final_phases``) after ``phases``.
 FINAL_PHASES = 3
@@ -107,7 +108,9 @@ class Coordinator:
             phases=0,
             repairs=0,
             iterations=0,
+            moved_together=0,
         )
+        self._together_tried = False
 
     # --- the pipeline ----------------------------------------------------------------
 
@@ -132,6 +135,8 @@ class Coordinator:
                     break
                 self._reintroduce(self._entry(phase))
             self._resolve_all()
+            if self._too_many_deferred() and self._move_together():
+                break
             if not self.deferred:
                 break
         if self.deferred or self.book.earliest() is not None:
@@ -150,6 +155,8 @@ class Coordinator:
             chosen = self._resolve(conflict)
             if chosen is not None:
                 self._defer(chosen)
+                if self._too_many_deferred():
+                    return  # the joint step takes over (``together.py``)
 
     def _entry(self, phase: int) -> Entry:
         """How deferred agents re-enter in ``phase`` (``reenter``). A final phase
@@ -229,6 +236,28 @@ class Coordinator:
                 self.disclose(agent, GUIDED_KIND, items)
             self._commit(agent, route, count=False)
             self.deferred.discard(agent)
+
+    def _too_many_deferred(self) -> bool:
+        return not self._together_tried and len(self.deferred) > self.settings.together_share * len(self.agents)
+
+    def _move_together(self) -> bool:
+        """Every agent at once (``move_together``), once: each whose path changes
+        is handed it and told what it steps around. False, and nothing
+        changed, if PIBT does not bring every agent home: the phases go on."""
+        self._together_tried = True
+        ends = list(zip(self.instance.starts, self.instance.goals))
+        seed = self.rng.randrange(2**32)
+        moved = move_together(self.grid, self.occupancy, ends, self.deferred, self.deadline, seed)
+        if moved is None:
+            return False
+        self._alert_time = 0  # told before they set out
+        for agent, (path, items) in sorted(moved.items()):
+            if items:
+                self.disclose(agent, JOINT_STEP_KIND, items)
+            self._commit(agent, path, count=False)
+        self.stats["moved_together"] = len(moved)
+        self.deferred.clear()
+        return True
 
     def _first_met(self, agent: int, path: list[Cell], horizon: int) -> tuple[int, Cell, int] | None:
         """The first collision of ``path`` with an agent on the move (one resting

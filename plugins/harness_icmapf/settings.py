@@ -53,6 +53,7 @@ class Settings:
     tiers: tuple[Tier, ...]
     try_other: bool
     reenter: Reentry
+    together_share: float
 
     @classmethod
     def from_params(cls, params: dict[str, Any]) -> Settings:
