@@ -24,6 +24,7 @@ import pytest
 from harness import Disclosure, InformationLedger, Instance, SolveContext, plugins
 from harness.testing import ros
 from harness.testing.ros import Loopback
+from harness.validate import validate
 from harness_icmapf import agent_node, wire
 
 ros_loopback = ros.ros_loopback
@@ -90,6 +91,11 @@ def _over_ros(instance: Instance, params: dict[str, Any]) -> dict[str, Any]:
         "resolved": stats["resolved_by_tier"],
         "exited": exited,
     }
+
+
+def joint_step_over_ros() -> dict[str, Any]:
+    """``GUIDED_MAZE`` stepping together at its first deferral, planned with agent nodes."""
+    return _over_ros(plugins.DATASETS.get("builtin")().generated(*GUIDED_MAZE), {"together_share": 0.0})
 
 
 def nodes_already_running() -> dict[str, Any]:
@@ -214,6 +220,20 @@ def test_guided_routes_over_ros_plan_as_in_process_and_each_node_heard_its_share
     assert len(guided) == 2 and sum(d.information_units for d in guided) == 3
     for agent, counted in enumerate(got["heard"]):
         assert counted["by_kind"] == _by_kind(ledger.addressed_to(agent))
+    assert got["exited"] == [0] * 8
+
+
+def test_the_joint_step_over_ros_plans_as_in_process_and_each_node_heard_its_share(ros_loopback: Loopback) -> None:
+    got = ros_loopback.run(joint_step_over_ros, timeout=150)
+    instance = plugins.DATASETS.get("builtin")().generated(*GUIDED_MAZE)
+    output, ledger, stats = _solve(instance, together_share=0.0)
+    assert output.status == "solved" and stats["moved_together"] > 0 and not validate(instance, output.paths)
+    assert got["paths"] == [[list(c) for c in p] for p in output.paths]
+    assert got["ledger"] == _record(ledger)
+    assert any(d.kind == "joint-step" for d in ledger)
+    for agent, counted in enumerate(got["heard"]):
+        assert counted["by_kind"] == _by_kind(ledger.addressed_to(agent))
+        assert counted["information_units"] == sum(d.information_units for d in ledger.addressed_to(agent))
     assert got["exited"] == [0] * 8
 
 
