@@ -53,6 +53,12 @@ class ICMAPF(Solver):
             " lengthen the longest plan by",
             minimum=0,
         ),
+        "wait_share": Parameter(
+            0.12,
+            "max_wait grows to this share of the longest plan made alone (S1) where that is more",
+            minimum=0.0,
+            maximum=1.0,
+        ),
         "static_rounds": Parameter(
             10, "S4.1: rounds of adding the cells a candidate still collides on (rehearsed)", minimum=1
         ),

@@ -122,6 +122,7 @@ class Coordinator:
             agent.adopt(path)
             paths.append(path)
         self.occupancy = Occupancy(paths)
+        self.settings = self.settings.for_plans_alone(max(len(p) - 1 for p in paths))
         self.book = ConflictBook(self.occupancy)
         self.stats["initial_conflicts"] = len(self.book.conflicts())
         # Up to FINAL_PHASES final phases for agents the last one could not settle (``has_final_phases``).

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, fields, replace
 from enum import Enum
 from typing import Any
 
@@ -40,6 +40,7 @@ class Settings:
     lookahead: int
     parking_radius: int
     max_wait: int
+    wait_share: float
     static_rounds: int
     late_margin: int
     dynamic_rounds: int
@@ -66,3 +67,10 @@ class Settings:
         }
         plain = {f.name: params[f.name] for f in fields(cls) if f.name not in typed}
         return cls(**plain, **typed)
+
+    def for_plans_alone(self, longest: int) -> Settings:
+        """These settings for a run whose longest plan made alone (S1) takes
+        ``longest`` timesteps: ``max_wait`` at least ``wait_share`` of it, so
+        that waits and the makespan a repair may add grow with the routes
+        (on the warehouse, plans 15 times longer than 12 steps)."""
+        return replace(self, max_wait=max(self.max_wait, round(self.wait_share * longest)))

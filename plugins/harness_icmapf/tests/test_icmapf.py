@@ -4,6 +4,7 @@ solver is built from (the tier table, the settings)."""
 
 from __future__ import annotations
 
+import dataclasses
 import random
 from dataclasses import fields
 from typing import Any
@@ -272,6 +273,14 @@ def test_settings_are_built_by_field_name_from_the_parameters() -> None:
     assert settings == solver.settings
     assert (settings.rewind, settings.window, settings.joint_budget, settings.try_other) == (5, 2, 7, False)
     assert settings.policy is Policy.FARTHEST_FROM_GOAL and settings.reenter is Reentry.AFTER_OTHERS
+
+
+def test_the_longest_wait_grows_with_the_plans_made_alone() -> None:
+    settings = ICMAPF().settings  # max_wait 12, wait_share 0.12
+    assert settings.for_plans_alone(50).max_wait == 12  # 6 is less than the floor
+    assert settings.for_plans_alone(200).max_wait == 24
+    assert settings.for_plans_alone(200) == dataclasses.replace(settings, max_wait=24)
+    assert ICMAPF(wait_share=0.0).settings.for_plans_alone(1000).max_wait == 12
 
 
 def test_every_statistic_written_is_declared() -> None:
