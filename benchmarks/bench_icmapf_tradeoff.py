@@ -6,7 +6,7 @@
 ``tradeoff``: on one Table 1 row per map (random-32-32-20 at 60 agents,
 random-64-64-20 at 100, den312d and the warehouse at 64), each of the
 parameter settings in ``SETTINGS`` (the settings that trade one for the other:
-the traffic rules' weight, the map's congestion, the longest wait, the tier order, when deferred
+the traffic rules' weight, the map's congestion, the longest wait and its share of the plans, the tier order, when deferred
 agents re-enter), on the row's
 first instances of the paper protocol (random scenarios 1-5, then generated
 seeds 1-5; generated seeds alone on den312d). Prints mean IU, mean makespan
@@ -51,6 +51,8 @@ SETTINGS: dict[str, dict[str, Any]] = {
     "highway 30": {"planner": "st-astar:highway=30,congestion=1"},
     "max_wait 2": {"max_wait": 2},
     "max_wait 16": {"max_wait": 16},
+    "no wait_share": {"wait_share": 0.0},
+    "wait_share 0.2": {"wait_share": 0.2},
     "no wait tier": {"tiers": "static,yield,dynamic,joint"},
     "reenter when-clear": {"reenter": "when-clear"},
     "0.4.0's re-entry": {"reenter": "start-last-after"},
