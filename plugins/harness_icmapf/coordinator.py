@@ -136,8 +136,10 @@ class Coordinator:
                     break
                 self._reintroduce(self._entry(phase))
             self._resolve_all()
-            if self._too_many_deferred() and self._move_together():
-                break
+            if self._too_many_deferred():
+                if self._move_together():
+                    break
+                self._resolve_all()  # PIBT did not bring everyone home: the repairs go on
             if not self.deferred:
                 break
         if self.deferred or self.book.earliest() is not None:

@@ -6,8 +6,7 @@ Once more than ``together_share`` of the agents are deferred (parked at their
 starts), repairing one conflict at a time has failed for most of them, and
 planning them back one after another around every other plan (guided
 re-entry) is prioritized planning at its most crowded: on the warehouse at 512
-agents the first phase deferred 383 agents, and their guided routes took more
-than 160 s. PIBT moves them all together in about a second and a half there.
+agents that took minutes, where PIBT takes seconds (BENCHMARKS.md).
 The settled agents keep to their plans as long as the others can make way;
 the deferred ones, and any settled agent that had to leave its plan, head for
 their goals.
@@ -27,14 +26,16 @@ from collections.abc import Sequence
 from harness.model import Cell, GridMap
 from harness.search import distance_table, pibt
 
-from .detect import Occupancy
+from .detect import Occupancy, rest_time
 from .guided import stepped_around
 from .repair import Item
 
 #: The ledger kind of what a path from the joint step states about other agents.
 JOINT_STEP_KIND = "joint-step"
-#: PIBT steps allowed, per timestep of the longest plan or shortest route: on
-#: the warehouse at 512 agents (scenarios 1-3) it needed 1.2 to 1.4.
+#: PIBT steps allowed, per timestep of the longest plan or shortest route:
+#: room for the detours of a crowd (on the warehouse at 512 agents, scenarios
+#: 1-5, everyone was home after 315 to 402 steps), and an end to a PIBT that
+#: has livelocked.
 STEPS_PER_TIMESTEP = 4
 
 
@@ -67,7 +68,4 @@ def move_together(
 
 def _resting(path: Sequence[Cell]) -> list[Cell]:
     """``path`` up to when it comes to rest."""
-    cells = list(path)
-    while len(cells) > 1 and cells[-1] == cells[-2]:
-        cells.pop()
-    return cells
+    return list(path[: rest_time(path) + 1])

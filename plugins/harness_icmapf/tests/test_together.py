@@ -15,6 +15,7 @@ from harness.testing import solve as run_solver
 from harness.validate import validate
 from harness_icmapf import ICMAPF
 from harness_icmapf import coordinator as coordinator_module
+from harness_icmapf import together as together_module
 from harness_icmapf.detect import rest_time
 from harness_icmapf.together import JOINT_STEP_KIND
 
@@ -67,6 +68,16 @@ def test_past_the_share_of_deferred_agents_every_agent_steps_at_once(monkeypatch
     assert output.status == "solved" and not validate(inst, output.paths)
     assert stats["deferred"] == 1 and stats["phases"] == 1 and stats["moved_together"] >= 1
     assert len(before) == 1 and 0 < check_told(inst, output.paths, ledger, before[0]) <= stats["moved_together"]
+
+
+def test_when_pibt_does_not_bring_everyone_home_the_repairs_go_on(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setattr(together_module, "pibt", lambda *args, **kwargs: None)
+    g = grid("@@@@@@@@@.@@@", ".............")
+    inst = instance(g, [(0, 9), (1, 12)], [(1, 1), (1, 0)])
+    output, ledger, stats = solve(inst, together_share=0.0, **PAPER)
+    assert output.status == "solved" and not validate(inst, output.paths)
+    assert stats["moved_together"] == 0 and stats["phases"] == 2  # guided re-entry, as without the step
+    assert all(d.kind != JOINT_STEP_KIND for d in ledger)
 
 
 def test_below_the_share_deferred_agents_re_enter_guided() -> None:
