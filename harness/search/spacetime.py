@@ -37,6 +37,14 @@ NO_EXEMPT: Exempt = (frozenset(), frozenset(), -1)
 NO_SOFT: SoftTables = (frozenset(), frozenset(), {}, 0)
 
 
+#: Cells blocked for good, as a share of the free cells, from which a search
+#: plans with distances around them (``_heuristic``): on random-64-64-20 at
+#: 512 agents, told searches around a few parked agents spent 12 of 57 s in
+#: passes of their own; on the warehouse at 512, guided searches around
+#: hundreds of them expanded a tenth of the states.
+WALLS_WORTH_A_PASS = 0.01
+
+
 class DeadlineExceeded(Exception):
     """The cooperative deadline handed to a search passed before it finished."""
 
@@ -292,13 +300,16 @@ def _prepare(
 
 def _heuristic(grid: GridMap, goal: Cell, table: ReservationTable, start_time: int, source: int) -> list[int]:
     """Distances to ``goal`` around the cells blocked for good by the first move
-    (agents parked or at rest there), which no path can enter; the plain
-    distances when there are none. Around many parked agents (deferred ones
-    waiting at their starts) the plain table would lead the search into every
-    dead end they close."""
+    (agents parked or at rest there), which no path can enter, when they are
+    many (``WALLS_WORTH_A_PASS``); else the plain distances. Around many
+    parked agents (deferred ones waiting at their starts) the plain table
+    would lead the search into every dead end they close; around a few, a
+    breadth-first pass of its own costs more than the detours it saves."""
     forever = table.hard_tables()[2]
     walls = {cell for cell, since in forever.items() if since <= start_time + 1 and cell != source}
-    return distance_table_around(grid, goal, walls) if walls else distance_table(grid, goal)
+    if len(walls) < WALLS_WORTH_A_PASS * grid.free_cells:
+        return distance_table(grid, goal)
+    return distance_table_around(grid, goal, walls)
 
 
 def _landmarks_ahead(table: ReservationTable, start_time: int, source: int) -> dict[int, int] | None:
