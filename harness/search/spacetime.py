@@ -41,7 +41,7 @@ NO_SOFT: SoftTables = (frozenset(), frozenset(), {}, 0)
 #: plans with distances around them (``_heuristic``): on random-64-64-20 at
 #: 512 agents, told searches around a few parked agents spent 12 of 57 s in
 #: passes of their own; on the warehouse at 512, guided searches around
-#: hundreds of them expanded a tenth of the states.
+#: hundreds of them expanded a quarter of the states.
 WALLS_WORTH_A_PASS = 0.01
 
 
