@@ -27,6 +27,7 @@ import time
 from collections.abc import Sequence
 
 from ..model import Cell, GridMap
+from .conflicts import rest_time
 from .distance import distance_table
 from .spacetime import DeadlineExceeded
 
@@ -72,10 +73,8 @@ def _paths(history: list[list[int]], width: int) -> list[list[Cell]]:
     """Per agent, its cells over time, up to the step it comes to rest."""
     paths = []
     for agent in range(len(history[0])):
-        cells = [state[agent] for state in history]
-        while len(cells) > 1 and cells[-1] == cells[-2]:
-            cells.pop()
-        paths.append([divmod(cell, width) for cell in cells])
+        cells = [divmod(state[agent], width) for state in history]
+        paths.append(cells[: rest_time(cells) + 1])
     return paths
 
 
@@ -200,7 +199,7 @@ class _Step:
         place to step aside before the pusher gets closer to its goal, and the
         puller wants to go the other way."""
         dist = self.run.dist[pusher]
-        for _ in range(len(self.here) + len(self.neighbors)):
+        for _ in range(len(self.neighbors)):
             if dist[pulling] >= dist[pushing]:
                 break
             onward = self._onward(pushing, pulling)

@@ -28,7 +28,7 @@ from harness.search import DeadlineExceeded
 from .agent import Agent, AgentView, Alert, Planning, plan_all_alone
 from .detect import Conflict, ConflictBook, Occupancy, Passing, at, rest_time
 from .guided import GUIDED_KIND, GuidedReentry
-from .repair import Item, Repair, Told, manhattan
+from .repair import Item, Repair, Told, latest_arrival, manhattan
 from .settings import Policy, Reentry, Settings
 from .tiers import WaitTier
 from .together import JOINT_STEP_KIND, move_together
@@ -228,17 +228,11 @@ class Coordinator:
         route stays deferred, parked at its start, for the next phase."""
         guide = GuidedReentry(self.grid, self.occupancy, len(deferred))
         for agent in deferred:
-            latest = self.occupancy.horizon() - 1 + self.settings.max_wait * self.scale
             ends = (self.instance.starts[agent], self.instance.goals[agent])
-            found = guide.route(agent, ends, latest, self.deadline)
-            if found is None:
-                continue
-            route, items = found
-            if items:
-                self._alert_time = 0  # told before it sets out
-                self.disclose(agent, GUIDED_KIND, items)
-            self._commit(agent, route, count=False)
-            self.deferred.discard(agent)
+            found = guide.route(agent, ends, latest_arrival(self, self.scale), self.deadline)
+            if found is not None:
+                self._hand_out(agent, GUIDED_KIND, *found)
+                self.deferred.discard(agent)
 
     def _too_many_deferred(self) -> bool:
         return not self._together_tried and len(self.deferred) > self.settings.together_share * len(self.agents)
@@ -253,14 +247,19 @@ class Coordinator:
         moved = move_together(self.grid, self.occupancy, ends, self.deferred, self.deadline, seed)
         if moved is None:
             return False
-        self._alert_time = 0  # told before they set out
         for agent, (path, items) in sorted(moved.items()):
-            if items:
-                self.disclose(agent, JOINT_STEP_KIND, items)
-            self._commit(agent, path, count=False)
+            self._hand_out(agent, JOINT_STEP_KIND, path, items)
         self.stats["moved_together"] = len(moved)
         self.deferred.clear()
         return True
+
+    def _hand_out(self, agent: int, kind: str, path: list[Cell], items: list[Item]) -> None:
+        """``agent`` adopts ``path``, computed from other agents' plans, told
+        before it sets out the states ``items`` names (as ``kind``)."""
+        if items:
+            self._alert_time = 0
+            self.disclose(agent, kind, items)
+        self._commit(agent, path, count=False)
 
     def _first_met(self, agent: int, path: list[Cell], horizon: int) -> tuple[int, Cell, int] | None:
         """The first collision of ``path`` with an agent on the move (one resting

@@ -212,12 +212,13 @@ def too_long(workspace: Workspace, repair: Repair, candidate: list[Cell]) -> boo
     tier or deferral takes the conflict, and the next phase allows twice as much
     (on the tuning set in BENCHMARKS.md, random-32-32-20's mean makespan at
     100 agents was 80.0 with unbounded detours, 61.6 with this bound)."""
-    return len(candidate) - 1 > latest_arrival(workspace, repair)
+    return len(candidate) - 1 > latest_arrival(workspace, repair.scale)
 
 
-def latest_arrival(workspace: Workspace, repair: Repair) -> int:
-    """The last timestep a repair's plan may reach (``too_long``): where a rehearsal's search stops."""
-    return workspace.occupancy.horizon() - 1 + workspace.settings.max_wait * repair.scale
+def latest_arrival(workspace: Workspace, scale: int) -> int:
+    """The last timestep a plan handed out in a phase of ``scale`` may reach
+    (``too_long``): where a rehearsal's search stops, and by when a guided route rests."""
+    return workspace.occupancy.horizon() - 1 + workspace.settings.max_wait * scale
 
 
 def sound(workspace: Workspace, agent: int, candidate: list[Cell], t0: int, end: int) -> bool:

@@ -228,7 +228,7 @@ class StaticTier(Tier):
         makespan = workspace.occupancy.horizon()
         for agent in repair.actors or (repair.agent,):
             acting = repair.by(agent)
-            options = [(acting, conflict_items(acting), latest_arrival(workspace, acting), False)]
+            options = [(acting, conflict_items(acting), latest_arrival(workspace, acting.scale), False)]
             options += [(late, first, makespan - 1, True) for late, first in late_arrivals(acting, workspace)]
             for option, first, latest, late in options:  # a late arrival: by the end of the longest plan
                 found = self._rehearse(option, first, workspace, latest)
@@ -327,7 +327,7 @@ class DynamicTier(Tier):
         """The sub-paths to share (each ``(other, row, col, t)`` items of one
         agent), or None when ``dynamic_rounds`` rounds find no clean replan."""
         settings, paths = workspace.settings, workspace.occupancy.paths
-        standin = workspace.standin(repair.agent, latest_arrival(workspace, repair))
+        standin = workspace.standin(repair.agent, latest_arrival(workspace, repair.scale))
         static = draft(repair.agent, STATIC_KIND, conflict_items(repair))
         current = {a for a in repair.conflict.agents if a != repair.agent}
         reach = repair.window_end + settings.lookahead * repair.scale
