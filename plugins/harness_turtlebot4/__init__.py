@@ -30,7 +30,7 @@ from .model import CREATE3, Pose
 
 DEFAULT_SPEEDUP = 50.0  # sim ros: at most this many simulated seconds per wall second
 
-__version__ = "0.1.0"
+__version__ = "0.1.1"
 
 LIMITS = CREATE3
 
@@ -56,7 +56,11 @@ class TurtleBot4(Executor):
         "seed": Parameter(0, "seed for noise and slip", minimum=0),
         "faults": Parameter("", "faults to inject, a comma list of KIND:ROBOT@STEP (silent, drift, loss, crash)"),
         "step_timeout_s": Parameter(60.0, "seconds for every robot to be heard in one step", minimum=1.0),
-        "drift_bound_m": Parameter(0.1, "odometry this far off the planned segment is a fault (m)", minimum=0.01),
+        "drift_bound_m": Parameter(
+            0.1,
+            "odometry this far off the segment a step commands is a fault (m; half a cell off the plan is too)",
+            minimum=0.01,
+        ),
         "initial_heading": Parameter(
             0, "degrees every robot faces at the start (0: +col, 90: -row)", choices=(0, 90, 180, 270)
         ),

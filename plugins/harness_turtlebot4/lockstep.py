@@ -12,8 +12,14 @@ run with zero velocity sent to every robot: no odometry for
 ``odometry_timeout`` seconds (``silent``), a robot not heard within
 ``step_timeout`` (``loss`` when its controller finished, so its message was
 lost; ``timeout`` otherwise), odometry farther than ``drift_bound`` from the
-step's segment (``drift``), a link that went down (``crash``), and Ctrl-C
-(``interrupt``).
+segment this step commands, one cell along the plan's heading from where the
+robot's odometry began the step, or farther than half a cell from the plan's
+own segment (``drift``), a link that went down (``crash``), and Ctrl-C
+(``interrupt``). The first bound is per step because the paper's control is
+open-loop on odometry: errors from earlier steps accumulate (they are the
+reported position error) and a bound on the plan's absolute segment would
+fault on that accumulation, not on a robot going wrong now; half a cell off
+the plan is where the robot would be in another cell than planned.
 """
 
 from __future__ import annotations
@@ -55,7 +61,7 @@ class Settings:
     initial_heading: float = 0.0  # degrees, every robot at its start
     step_timeout: float = 60.0  # s for every robot to be heard in one step
     odometry_timeout: float = 1.0  # s without odometry: the robot is silent
-    drift_bound: float = 0.10  # m from the step's segment
+    drift_bound: float = 0.10  # m from the segment this step commands (see the module docstring)
     tick: float = 0.05  # s: the control rate (the odometry rate)
     gains: Gains = Gains()
 
@@ -120,6 +126,7 @@ class Lockstep:
         self.starts = [Pose(*world(position(p, 0), settings.cell_size), yaw) for p in plan]
         self.headings = [yaw] * len(plan)  # world heading each robot should have now
         self.known = list(self.starts)  # last world pose read from each robot
+        self.step_from: list[tuple[float, float]] = [(p.x, p.y) for p in self.starts]  # odometry, step start
         self.controllers = [StepController(link, settings.gains) for link in self.links]
         self.current: int | None = None  # the robot whose link is being called
         self.step = 0
@@ -164,6 +171,8 @@ class Lockstep:
         self.step = step
         for r, (path, ctrl) in enumerate(zip(self.plan, self.controllers)):
             self.current = r
+            began_at = self.starts[r].compose(self.links[r].odometry())
+            self.step_from[r] = (began_at.x, began_at.y)
             before, after = position(path, step - 1), position(path, step)
             move = (after[0] - before[0], after[1] - before[1])
             if move == (0, 0):
@@ -230,13 +239,18 @@ class Lockstep:
         if age > self.s.odometry_timeout:
             raise _Fault("silent", r, f"no odometry for {age:.1f} s")
         pose = self.starts[r].compose(link.odometry())
-        off = _distance_to_segment(
-            (pose.x, pose.y),
-            world(position(self.plan[r], step - 1), self.s.cell_size),
-            world(position(self.plan[r], step), self.s.cell_size),
+        size = self.s.cell_size
+        planned_from, planned_to = (
+            world(position(self.plan[r], step - 1), size),
+            world(position(self.plan[r], step), size),
         )
+        (fx, fy), (dx, dy) = self.step_from[r], (planned_to[0] - planned_from[0], planned_to[1] - planned_from[1])
+        off = _distance_to_segment((pose.x, pose.y), (fx, fy), (fx + dx, fy + dy))
         if off > self.s.drift_bound:
-            raise _Fault("drift", r, f"odometry {off:.2f} m off the planned segment")
+            raise _Fault("drift", r, f"odometry {off:.2f} m off the segment this step commands")
+        off = _distance_to_segment((pose.x, pose.y), planned_from, planned_to)
+        if off > size / 2:
+            raise _Fault("drift", r, f"odometry {off:.2f} m off the planned segment (more than half a cell)")
 
     def _stop(self, fault: _Fault, times: list[float]) -> Outcome:
         """Zero velocity to every robot, held for ``STOP_S``; the report of who was where."""

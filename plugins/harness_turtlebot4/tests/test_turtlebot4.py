@@ -267,3 +267,27 @@ def test_a_real_ctrl_c_is_acted_on_at_the_next_tick_and_stops_every_robot() -> N
     assert not outcome.completed and outcome.faults[0]["kind"] == "interrupt"
     assert last_commands(world) == [(0.0, 0.0)] * 5
     assert signal.getsignal(signal.SIGINT) is before
+
+
+def veering(right_grip: float, steps: int = 14) -> tuple[Any, KinematicWorld]:
+    """One robot driving ``steps`` cells in a straight line on a base whose right wheel grips
+    ``right_grip`` times the left: every drive curves the same way, as open-loop odometry control allows."""
+    world = KinematicWorld(1, seed=0, noise=0.0, slip=0.0)
+    world.links[0].model.grip = np.array([1.0, right_grip])
+    plan = [[(0, c) for c in range(steps + 1)]]
+    return Lockstep(world.links, world, plan, Settings()).run(), world
+
+
+def test_drift_is_bounded_per_step_so_open_loop_accumulation_alone_is_no_fault() -> None:
+    outcome, world = veering(1.02)
+    lateral = abs(world.links[0].odometry().y)  # the plan runs along +x from the start: y is off the plan
+    assert outcome.completed and outcome.steps == 14
+    assert lateral > Settings().drift_bound  # summed over steps, more than one step may drift
+    assert lateral < Settings().cell_size / 2  # and yet inside half a cell
+
+
+def test_drift_past_half_a_cell_from_the_plan_is_a_fault_however_slowly_it_came() -> None:
+    outcome, world = veering(1.05)
+    [entry] = outcome.faults
+    assert not outcome.completed and entry["kind"] == "drift" and "half a cell" in entry["why"]
+    assert 5 < entry["step"] < 14  # each step drifted less than drift_bound; the sum passed 0.225 m
