@@ -28,7 +28,7 @@ from .planner import SpaceTimeAStar
 from .settings import Policy, Reentry, Settings
 from .tiers import DEFAULT_TIERS, TIER_ORDER, TIERS, Tier
 
-__version__ = "0.6.0"
+__version__ = "0.7.0"
 __all__ = ["ICMAPF", "TIER_ORDER", "TIERS", "Settings", "SpaceTimeAStar", "Tier"]
 
 

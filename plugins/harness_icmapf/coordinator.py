@@ -7,8 +7,8 @@ makes through the ledger: the conflict cell of a wait, the cells of S4.1, short
 sub-paths of conflicting agents (S4.2), local occupancy for a yield (S4.0), and
 the states a local joint planner is given (S4.3), and the states a deferred
 agent's guided route was planned around (``guided.py``). Every candidate repair is
-re-simulated against all other agents before it is committed; S4.1 and S4.2
-are rehearsed first on a ``StandIn``, which tells no agent anything.
+re-simulated against all other agents before it is committed; S4.0, S4.1 and
+S4.2 are rehearsed first on a ``StandIn``, which tells no agent anything.
 """
 
 from __future__ import annotations

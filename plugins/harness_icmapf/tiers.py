@@ -8,9 +8,11 @@ from __future__ import annotations
 
 from dataclasses import replace
 
+from harness import Disclosure
 from harness.errors import HarnessError
 from harness.model import Cell
 
+from .agent import Planning
 from .detect import Occupancy, at, rest_time
 from .joint_tier import JointTier, JointWindow
 from .repair import (
@@ -177,30 +179,47 @@ def held(plan: list[Cell], t: int, wait: int) -> list[Cell]:
 
 
 class YieldTier(Tier):
-    """S4.0: step aside to a parking cell 1..radius moves away, wait, come back."""
+    """S4.0: step aside to a parking cell 1..radius moves away, wait, come back.
+
+    The agent is told the occupancy around it (every other agent's state in
+    reach at the rewind) and picks the nearest parking route and shortest wait
+    that re-simulate clean. The coordinator rehearses that choice first on a
+    stand-in of the agent told the same occupancy (as S4.1 and S4.2 are): when
+    no route and wait will do, the agent is told nothing."""
 
     name = "yield"
     kind = "occupancy"
     prefers_anchored = True
 
     def try_repair(self, repair: Repair, told: Told, workspace: Workspace) -> bool:
-        settings, agent, t0 = workspace.settings, repair.agent, repair.rewind_to
-        radius = settings.parking_radius * repair.scale
+        agent, t0 = repair.agent, repair.rewind_to
+        radius = workspace.settings.parking_radius * repair.scale
         origin = at(workspace.occupancy.paths[agent], t0)
         nearby = nearby_agents(workspace.occupancy, workspace.grid, agent, origin, t0, radius)
         # The wait and parking cell are chosen from everyone's plans: the alert names at least the
         # conflict cells (each the other agent's state at the conflict time), as a wait's does.
         shown = {(r, c) for _, r, c, _ in nearby}
-        named = [item for item in conflict_items(repair, repair.conflict.time) if item[1:3] not in shown]
-        occupied = workspace.disclose(agent, self.kind, nearby + named)
-        actor = workspace.agents[agent]
-        for route in actor.parking_routes(t0, occupied, radius):
-            for wait in range(settings.max_wait * repair.scale + 1):
+        items = nearby + [item for item in conflict_items(repair, repair.conflict.time) if item[1:3] not in shown]
+        if self._first_sound(workspace.standin(agent), draft(agent, self.kind, items), repair, workspace) is None:
+            return False  # rehearsed: no parking route and wait will do, and nothing was disclosed
+        occupied = workspace.disclose(agent, self.kind, items)
+        candidate = self._first_sound(workspace.agents[agent], occupied, repair, workspace)
+        if candidate is None:
+            return False
+        workspace.commit(agent, candidate)
+        return True
+
+    @staticmethod
+    def _first_sound(actor: Planning, occupied: Disclosure, repair: Repair, workspace: Workspace) -> list[Cell] | None:
+        """The first of ``actor``'s yield plans under ``occupied`` (nearest parking
+        cell, then shortest wait) that re-simulates clean; None if none does."""
+        t0, scale = repair.rewind_to, repair.scale
+        for route in actor.parking_routes(t0, occupied, workspace.settings.parking_radius * scale):
+            for wait in range(workspace.settings.max_wait * scale + 1):
                 candidate = actor.yield_plan(t0, route, wait)
-                if sound(workspace, agent, candidate, t0, repair.window_end):
-                    workspace.commit(agent, candidate)
-                    return True
-        return False
+                if sound(workspace, repair.agent, candidate, t0, repair.window_end):
+                    return candidate
+        return None
 
 
 class StaticTier(Tier):

@@ -205,8 +205,8 @@ def test_every_tier_over_ros_plans_as_in_process_and_each_node_heard_its_ledger_
         assert counted["alerts"] == len(addressed)
         assert counted["information_units"] == sum(d.information_units for d in addressed)
         assert counted["by_kind"] == _by_kind(addressed)
-    assert sum(h["information_units"] for h in heard) == ledger.information_units == 150
-    assert sum(h["alerts"] for h in heard) == len(ledger) == 21
+    assert sum(h["information_units"] for h in heard) == ledger.information_units == 114
+    assert sum(h["alerts"] for h in heard) == len(ledger) == 9
     assert got["exited"] == [0] * 7
 
 

@@ -94,7 +94,8 @@ def test_static_replanning_when_yield_cannot_help() -> None:
     assert output.status == "solved"
     assert dict(stats["resolved_by_tier"]) == {"static": 1}
     assert stats["attempts_by_tier"]["yield"] == 2  # both agents tried to yield first
-    assert set(by_kind(ledger)) <= {"occupancy", "static-cells"}
+    # Each yield was rehearsed on a stand-in and failed there, so neither agent was told the occupancy.
+    assert set(by_kind(ledger)) == {"static-cells"}
     assert any((1, 0) in p or (2, 0) in p or (1, 5) in p for p in output.paths)  # someone went round
 
 
