@@ -6,8 +6,9 @@
 ``tradeoff``: on one Table 1 row per map (random-32-32-20 at 60 agents,
 random-64-64-20 at 100, den312d and the warehouse at 64), each of the
 parameter settings in ``SETTINGS`` (the settings that trade one for the other:
-the traffic rules' weight, the map's congestion, the longest wait and its share of the plans, the tier order, when deferred
-agents re-enter), on the row's
+the traffic rules' weights, the map's congestion, the longest wait and its
+share of the plans, the tier order, the budgets of S4.2 and S4.3, when
+deferred agents re-enter), on the row's
 first instances of the paper protocol (random scenarios 1-5, then generated
 seeds 1-5; generated seeds alone on den312d). Prints mean IU, mean makespan
 and success per setting and draws ``benchmarks/figures/icmapf-tradeoff.png``:
@@ -43,19 +44,19 @@ ROWS = {"random-32-32-20": 60, "random-64-64-20": 100, "den312d": 64, "warehouse
 SETTINGS: dict[str, dict[str, Any]] = {
     "paper tiers, plain A*": {"tiers": "yield,static,dynamic,joint", "planner": "st-astar"},
     "no lanes, no congestion": {"planner": "st-astar"},
-    "0.3.0's planner": {"planner": "st-astar:highway=3"},
-    "no congestion": {"planner": "st-astar:highway=10"},
-    "congestion 2": {"planner": "st-astar:highway=10,congestion=2"},
-    "highway 3": {"planner": "st-astar:highway=3,congestion=1"},
+    "0.6.0's planner": {"planner": "st-astar:highway=10,congestion=1"},
+    "no congestion": {"planner": "st-astar:highway=10,long_highway=30"},
+    "congestion 2": {"planner": "st-astar:highway=10,long_highway=30,congestion=2"},
+    "highway 3": {"planner": "st-astar:highway=3,long_highway=30,congestion=1"},
     "default": {},
     "highway 30": {"planner": "st-astar:highway=30,congestion=1"},
     "max_wait 2": {"max_wait": 2},
-    "max_wait 16": {"max_wait": 16},
+    "wait_share 0.12": {"wait_share": 0.12},
     "no wait_share": {"wait_share": 0.0},
     "wait_share 0.2": {"wait_share": 0.2},
     "no wait tier": {"tiers": "static,yield,dynamic,joint"},
+    "0.6.0's budgets": {"dynamic_budget": 1000, "joint_budget": 100},
     "reenter when-clear": {"reenter": "when-clear"},
-    "0.4.0's re-entry": {"reenter": "start-last-after"},
 }
 FIGURES = Path(__file__).parent / "figures"
 

@@ -54,7 +54,7 @@ class ICMAPF(Solver):
             minimum=0,
         ),
         "wait_share": Parameter(
-            0.12,
+            0.16,
             "max_wait grows to this share of the longest plan made alone (S1) where that is more",
             minimum=0.0,
             maximum=1.0,
@@ -66,13 +66,16 @@ class ICMAPF(Solver):
         "dynamic_rounds": Parameter(
             3, "S4.2: rounds of sharing sub-paths of the agents a candidate still hits", minimum=1
         ),
+        "dynamic_budget": Parameter(
+            12, "S4.2: most sub-path states one repair may share; above it, skipped", minimum=0
+        ),
         "joint_agents": Parameter(3, "S4.3: most agents planned jointly", minimum=2),
         "joint_window": Parameter(4, "S4.3: half-width of the joint window, in timesteps", minimum=1),
         "joint_margin": Parameter(
             2, "S4.3: cells around the members' window positions the joint planner may use", minimum=0
         ),
         "joint_budget": Parameter(
-            100, "S4.3: most other-agent states a joint window may be given; above it, skipped", minimum=0
+            12, "S4.3: most other-agent states a joint window may be given; above it, skipped", minimum=0
         ),
         "joint_expansions": Parameter(20000, "S4.3: joint A* expansion budget", minimum=1),
         "repairs_per_agent": Parameter(60, "repairs one agent may make per phase before it is deferred", minimum=1),
@@ -95,7 +98,7 @@ class ICMAPF(Solver):
             maximum=1.0,
         ),
         "planner": Parameter(
-            "st-astar:highway=10,congestion=1",
+            "st-astar:highway=10,long_highway=30,congestion=1",
             "single-agent planner used by S1 and S4: NAME or NAME:KEY=VALUE,KEY=VALUE with its parameters"
             " (see `harness plugins NAME`)",
         ),

@@ -53,7 +53,9 @@ class SpaceTimeAStar(Planner):
 
     With ``highway`` above 1, a request with no constraints (planning alone,
     S1 and re-entry) follows the map's traffic rules (``traffic.py``): a move
-    against a one-way lane costs ``highway``; with ``congestion`` above 0,
+    against a one-way lane costs ``highway`` (on a long lane, a corridor of
+    ``traffic.LONG_LANE`` cells or more, ``long_highway`` where that is
+    given); with ``congestion`` above 0,
     entering a cell costs that much more times how busy the map makes it
     (``traffic.congestion``). Requests with constraints (S4's replans) are
     planned for the fewest timesteps, as without them."""
@@ -65,6 +67,11 @@ class SpaceTimeAStar(Planner):
             "cost of a move against a one-way lane of the map when planning alone (1: no traffic rules)",
             minimum=1.0,
         ),
+        "long_highway": Parameter(
+            0.0,
+            "cost of a move against a one-way lane of at least 3 cells when planning alone (0: as highway)",
+            minimum=0.0,
+        ),
         "congestion": Parameter(
             0.0,
             "extra cost of entering the busiest cells of the map when planning alone (0: none)",
@@ -74,9 +81,10 @@ class SpaceTimeAStar(Planner):
 
     def plan(self, grid: GridMap, request: PlanRequest, deadline: float | None) -> list[Cell] | None:
         weight, busy = self.params["highway"], self.params["congestion"]
-        if (weight > 1 or busy > 0) and _alone(request):
+        long_weight = self.params["long_highway"] or weight
+        if (max(weight, long_weight) > 1 or busy > 0) and _alone(request):
             salt = ends_salt(request.start, request.target)
-            return highway_path(grid, request.start, request.target, weight, salt, busy)
+            return highway_path(grid, request.start, request.target, weight, salt, busy, long_weight)
         return space_time_astar(
             grid,
             request.start,

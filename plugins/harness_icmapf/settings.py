@@ -44,6 +44,7 @@ class Settings:
     static_rounds: int
     late_margin: int
     dynamic_rounds: int
+    dynamic_budget: int
     joint_agents: int
     joint_window: int
     joint_margin: int

@@ -325,15 +325,17 @@ class DynamicTier(Tier):
     round shares the sub-paths of the agents the last candidate hit, a window
     further ahead. The rounds are rehearsed on a stand-in of the agent first
     (as in S4.1): the agent is told the conflict cells and the sub-paths of the
-    round its replan re-simulates clean in, or nothing when none does. Only
-    timesteps not shared before are disclosed (and counted)."""
+    round its replan re-simulates clean in, or nothing when none does, or when
+    they hold more than ``dynamic_budget`` states (times the phase number):
+    deferring the agent costs less than that. Only timesteps not shared before
+    are disclosed (and counted)."""
 
     name = "dynamic"
     kind = "dynamic-subpath"
 
     def try_repair(self, repair: Repair, told: Told, workspace: Workspace) -> bool:
         shares = self._rehearse(repair, told, workspace)
-        if shares is None:
+        if shares is None or sum(map(len, shares)) > workspace.settings.dynamic_budget * repair.scale:
             return False
         static = conflict_cells(repair, told, workspace)
         for items in shares:

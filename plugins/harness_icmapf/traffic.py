@@ -11,7 +11,12 @@ under them meet head-on in a corridor less often.
 
 ``highway_path`` plans alone under the rules: a move against a lane's
 direction costs ``weight`` instead of 1 (Cohen et al.'s w), so an agent takes
-a lane against the traffic only where going round costs more than that.
+a lane against the traffic only where going round costs more than that. A
+long lane (a corridor of at least ``LONG_LANE`` cells, as the warehouse's
+aisles between shelves) may cost more against the traffic (``long_weight``)
+than a short passage between obstacles (random maps have only those, of one
+or two cells): an agent met head-on in a long lane has to back out of it, one
+met in a passage waits a step or two.
 
 ``congestion`` reads off the map, too, how busy each cell is likely to be:
 how many plans alone pass it, over the cheapest routes under the rules from
@@ -28,7 +33,10 @@ import heapq
 from harness.model import Cell, GridMap
 from harness.search import distance_table
 
-__all__ = ["against_traffic", "congestion", "highway_path"]
+__all__ = ["against_traffic", "congestion", "highway_path", "long_lanes"]
+
+#: Corridors of at least this many cells are long lanes (``long_weight``).
+LONG_LANE = 3
 
 #: Sources of the congestion estimate, spread evenly over the free cells; each
 #: gives the routes from it to every free cell (32 on the warehouse's 5,699 free
@@ -48,13 +56,23 @@ def against_traffic(grid: GridMap) -> frozenset[tuple[int, int]]:
     return cached
 
 
-def _against(grid: GridMap) -> frozenset[tuple[int, int]]:
+def long_lanes(grid: GridMap) -> frozenset[tuple[int, int]]:
+    """The moves of ``against_traffic`` on long lanes (corridors of ``LONG_LANE`` cells or more)."""
+    cached: frozenset[tuple[int, int]] | None = grid.__dict__.get("_long_lanes")
+    if cached is None:
+        cached = grid.__dict__["_long_lanes"] = _against(grid, LONG_LANE)
+    return cached
+
+
+def _against(grid: GridMap, shortest: int = 1) -> frozenset[tuple[int, int]]:
+    """The moves against the lanes of corridors ``shortest`` cells long or more."""
     width = grid.width
     against: set[tuple[int, int]] = set()
     for horizontal in (True, False):
         lanes = _lanes(grid, horizontal)
-        lines = sorted({r if horizontal else c for r, c in lanes})
+        lines = sorted({r if horizontal else c for r, c in lanes})  # ranked among every lane's lines
         forward = {line: rank % 2 == 0 for rank, line in enumerate(lines)}  # east / south on even ranks
+        lanes = _long_enough(lanes, horizontal, shortest)
         for r, c in lanes:
             sign = 1 if forward[r if horizontal else c] else -1
             step = sign if horizontal else sign * width
@@ -74,6 +92,22 @@ def _adjacent(a: int, b: int, width: int) -> bool:
     return abs(ra - rb) + abs(ca - cb) == 1
 
 
+def _long_enough(lanes: list[Cell], horizontal: bool, shortest: int) -> list[Cell]:
+    """The lane cells in runs of at least ``shortest`` consecutive lane cells along the axis."""
+    if shortest <= 1:
+        return lanes
+    cells, kept = set(lanes), []
+    for r, c in lanes:
+        step = (0, 1) if horizontal else (1, 0)
+        run = [(r, c)]
+        if (r - step[0], c - step[1]) in cells:
+            continue  # not the first cell of its run
+        while (run[-1][0] + step[0], run[-1][1] + step[1]) in cells:
+            run.append((run[-1][0] + step[0], run[-1][1] + step[1]))
+        kept += run if len(run) >= shortest else []
+    return kept
+
+
 def _lanes(grid: GridMap, horizontal: bool) -> list[Cell]:
     """Cells of one-cell-wide corridors along the axis: walled across it, open along it."""
     found = []
@@ -88,35 +122,47 @@ def _lanes(grid: GridMap, horizontal: bool) -> list[Cell]:
     return found
 
 
-def congestion(grid: GridMap, weight: float) -> list[float]:
+def congestion(grid: GridMap, weight: float, long_weight: float | None = None) -> list[float]:
     """Per flat cell, how busy it is likely to be, from 0 to 1: the share of
-    the cheapest routes under the traffic rules (``weight``) from
+    the cheapest routes under the traffic rules (``weight``, ``long_weight``) from
     ``CONGESTION_SOURCES`` sources, spread evenly over the free cells, to every
     free cell that passes it (a route among equally cheap ones counted as a
     fraction, as agents spread over them), over the ``CONGESTION_QUANTILE``
     count. Kept with the map."""
-    cache: dict[float, list[float]] = grid.__dict__.setdefault("_congestion", {})
-    if weight not in cache:
+    cache: dict[tuple[float, float], list[float]] = grid.__dict__.setdefault("_congestion", {})
+    key = (weight, weight if long_weight is None else long_weight)
+    if key not in cache:
         free = [r * grid.width + c for r in range(grid.height) for c in range(grid.width) if grid.is_free((r, c))]
         step = max(1, len(free) // CONGESTION_SOURCES)
-        moves = _weighted_moves(grid, weight)
+        moves = _weighted_moves(grid, *key)
         routes = [0.0] * len(moves)
         for source in free[step // 2 :: step][:CONGESTION_SOURCES]:
             routes = [a + b for a, b in zip(routes, _routes_through(moves, source))]
         busy = sorted(routes[cell] for cell in free)
         scale = max(1.0, busy[int(CONGESTION_QUANTILE * (len(busy) - 1))])
-        cache[weight] = [min(1.0, count / scale) for count in routes]
-    return cache[weight]
+        cache[key] = [min(1.0, count / scale) for count in routes]
+    return cache[key]
 
 
-def _weighted_moves(grid: GridMap, weight: float) -> list[list[tuple[int, int]]]:
+def _weighted_moves(grid: GridMap, weight: float, long_weight: float | None = None) -> list[list[tuple[int, int]]]:
     """Per flat cell, ``(neighbour, cost of moving there)`` under the traffic
     rules, the cost against a lane rounded to a whole number of moves."""
-    against, penalty = against_traffic(grid), max(1, round(weight))
+    costs = _against_costs(grid, round(weight), round(weight if long_weight is None else long_weight))
     return [
-        [(there, penalty if (here, there) in against else 1) for there in grid.neighbors[here]]
+        [(there, int(max(1, costs.get((here, there), 1)))) for there in grid.neighbors[here]]
         for here in range(grid.width * grid.height)
     ]
+
+
+def _against_costs(grid: GridMap, weight: float, long_weight: float) -> dict[tuple[int, int], float]:
+    """The cost of each move against the traffic: ``long_weight`` on a long lane,
+    ``weight`` elsewhere (kept with the map, per pair of weights)."""
+    cache: dict[tuple[float, float], dict[tuple[int, int], float]] = grid.__dict__.setdefault("_against_costs", {})
+    if (weight, long_weight) not in cache:
+        costs = dict.fromkeys(against_traffic(grid), weight)
+        costs.update(dict.fromkeys(long_lanes(grid), long_weight))
+        cache[weight, long_weight] = costs
+    return cache[weight, long_weight]
 
 
 def _routes_through(moves: list[list[tuple[int, int]]], source: int) -> list[float]:
@@ -158,10 +204,17 @@ def _routes_through(moves: list[list[tuple[int, int]]], source: int) -> list[flo
 
 
 def highway_path(
-    grid: GridMap, start: Cell, goal: Cell, weight: float, salt: int, busy: float = 0.0
+    grid: GridMap,
+    start: Cell,
+    goal: Cell,
+    weight: float,
+    salt: int,
+    busy: float = 0.0,
+    long_weight: float | None = None,
 ) -> list[Cell] | None:
     """The cheapest path alone from ``start`` to ``goal`` when a move against
-    the traffic costs ``weight`` and entering a cell costs ``busy`` times its
+    the traffic costs ``weight`` (on a long lane ``long_weight``, if given)
+    and entering a cell costs ``busy`` times its
     ``congestion`` more (A* on the static map; the exact distance is the
     heuristic, admissible as every move costs at least 1); ties between
     equally cheap routes broken by ``salt``."""
@@ -170,8 +223,9 @@ def highway_path(
     source, target = start[0] * width + start[1], goal[0] * width + goal[1]
     if h[source] < 0:
         return None
-    against = against_traffic(grid)
-    crowded = congestion(grid, weight) if busy > 0 else None
+    long_weight = weight if long_weight is None else long_weight
+    against = _against_costs(grid, weight, long_weight)
+    crowded = congestion(grid, weight, long_weight) if busy > 0 else None
     best = {source: 0.0}
     parent: dict[int, int] = {source: -1}
     heap = [(float(h[source]), 0, 0.0, source)]
@@ -182,7 +236,7 @@ def highway_path(
         if g > best[here]:
             continue
         for there in grid.neighbors[here]:
-            through = g + (weight if (here, there) in against else 1.0)
+            through = g + against.get((here, there), 1.0)
             if crowded is not None:
                 through += busy * crowded[there]
             if through < best.get(there, float("inf")):

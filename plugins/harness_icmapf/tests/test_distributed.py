@@ -33,16 +33,19 @@ ros_loopback = ros.ros_loopback
 #: conflict (wait 1, yield 1, static 2, dynamic 1, joint 1), so every request of the wire is exercised;
 #: S1 follows the traffic rules without congestion (with it, the maze's S1 plans differ and not every
 #: tier fires; the defaults over ROS are checked by the test of nodes already running); deferred agents
-#: re-enter as in 0.4.0 (with guided re-entry the joint tier does not fire here); 21 alerts, 150 IU.
+#: re-enter as in 0.4.0 (with guided re-entry the joint tier does not fire here), and S4.2 and S4.3
+#: may disclose as much as before 0.7.0 (under the budgets of 0.7.0 the joint tier does not fire).
 MAZE = ("maze-8-8", 7, 6)
 EVERY_TIER = {
     "tiers": "wait,yield,static,dynamic,joint",
     "planner": "st-astar:highway=3",
     "reenter": "start-last-after",
+    "dynamic_budget": 1000,
+    "joint_budget": 100,
 }
-#: Eight agents on the builtin maze, seed 5: under the defaults five are deferred and two of them
-#: re-enter on guided routes (``guided-route`` alerts, 3 IU); 34 alerts, 458 IU.
-GUIDED_MAZE = ("maze-8-8", 8, 5)
+#: Eight agents on the builtin maze, seed 11: under the defaults four are deferred and two of them
+#: re-enter on guided routes (``guided-route`` alerts, 3 IU); 7 alerts, 8 IU.
+GUIDED_MAZE = ("maze-8-8", 8, 11)
 
 
 def _maze() -> Instance:

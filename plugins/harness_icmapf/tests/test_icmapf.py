@@ -88,9 +88,10 @@ def test_static_replanning_when_yield_cannot_help() -> None:
     # Two agents swap ends of a ring's top side; both take the top and meet
     # head-on. No parking cell within reach works, but forbidding the conflict
     # cells (a few IU, no path shared) sends one agent round the bottom.
+    # (No traffic rules: under them the agent going west would take the bottom from the start.)
     g = grid("......", ".@@@@.", ".@@@@.", "......")
     inst = instance(g, [(0, 0), (0, 5)], [(0, 5), (0, 0)])
-    output, ledger, stats = solve(inst, **PAPER)
+    output, ledger, stats = solve(inst, **PAPER, planner="st-astar")
     assert output.status == "solved"
     assert dict(stats["resolved_by_tier"]) == {"static": 1}
     assert stats["attempts_by_tier"]["yield"] == 2  # both agents tried to yield first
@@ -116,6 +117,15 @@ def test_a_corridor_swap_with_a_far_pocket_needs_dynamic_sharing() -> None:
     assert output.status == "solved"
     assert dict(stats["resolved_by_tier"]) == {"dynamic": 1}
     assert by_kind(ledger)["dynamic-subpath"] > 0
+
+
+def test_dynamic_sharing_over_its_budget_is_not_sent() -> None:
+    # The far-pocket swap again, with no sub-path state allowed: S4.2 rehearses a share that
+    # would work, but it is over the budget, so no sub-path is disclosed and a later tier resolves it.
+    output, ledger, stats = solve(corridor_swap(3), **R3, dynamic_budget=0)
+    assert output.status == "solved"
+    assert stats["attempts_by_tier"]["dynamic"] >= 1 and "dynamic" not in stats["resolved_by_tier"]
+    assert "dynamic-subpath" not in by_kind(ledger)
 
 
 def test_a_corridor_swap_with_the_pocket_in_the_middle_needs_joint_planning() -> None:
@@ -277,10 +287,10 @@ def test_settings_are_built_by_field_name_from_the_parameters() -> None:
 
 
 def test_the_longest_wait_grows_with_the_plans_made_alone() -> None:
-    settings = ICMAPF().settings  # max_wait 12, wait_share 0.12
-    assert settings.for_plans_alone(50).max_wait == 12  # 6 is less than the floor
-    assert settings.for_plans_alone(200).max_wait == 24
-    assert settings.for_plans_alone(200) == dataclasses.replace(settings, max_wait=24)
+    settings = ICMAPF().settings  # max_wait 12, wait_share 0.16
+    assert settings.for_plans_alone(50).max_wait == 12  # 8 is less than the floor
+    assert settings.for_plans_alone(200).max_wait == 32
+    assert settings.for_plans_alone(200) == dataclasses.replace(settings, max_wait=32)
     assert ICMAPF(wait_share=0.0).settings.for_plans_alone(1000).max_wait == 12
 
 
@@ -534,7 +544,7 @@ def test_a_static_repair_tells_its_cells_at_once_and_the_agent_replans_under_the
     # cells (no failed round on the record), and the committed plan is the agent's own replan.
     g = grid("......", ".@@@@.", ".@@@@.", "......")
     inst = instance(g, [(0, 0), (0, 5)], [(0, 5), (0, 0)])
-    output, ledger, stats = solve(inst, tiers="static")
+    output, ledger, stats = solve(inst, tiers="static", planner="st-astar")
     assert output.status == "solved" and dict(stats["resolved_by_tier"]) == {"static": 1}
     told = list(ledger)
     assert len(told) <= 2 and {d.kind for d in told} == {"static-cells"} and len({d.recipient for d in told}) == 1
@@ -630,6 +640,31 @@ def test_planning_alone_under_traffic_rules_goes_round_against_a_lane() -> None:
 
     assert len(straight) == 7 and all(r == 1 for r, _ in straight) and cost(straight, 1.5) == 9
     assert any(r == 3 for r, _ in round_trip) and cost(round_trip, 3) == 10 < cost(straight, 3) == 18
+
+
+#: Row 1 is a corridor of five cells (a long lane); row 3 is two passages of one cell each.
+LONG_AND_SHORT = ("@@@@@@@@@", ".........", "..@@@@@..", ".........", "..@.@.@..", ".........")
+
+
+def test_long_lanes_are_the_corridors_of_at_least_three_cells() -> None:
+    from harness_icmapf.traffic import LONG_LANE, against_traffic, long_lanes
+
+    g = grid(*LONG_AND_SHORT)
+    against, long, w = against_traffic(g), long_lanes(g), g.width
+    assert LONG_LANE == 3 and long < against
+    assert {divmod(b, w)[0] for _, b in long} == {1} and {divmod(a, w)[0] for a, _ in long} == {1}
+    short = {divmod(cell, w) for move in against - long for cell in move}
+    assert {(3, 2), (3, 4), (3, 6), (4, 3), (4, 5)} <= short  # the one-cell passages keep their rules
+
+
+def test_planning_alone_a_long_lane_costs_long_highway_against_the_traffic() -> None:
+    # The journey of the test above, (1,7) to (1,1) along the five-cell lane of row 1: the
+    # long lane's weight decides it, whatever the weight of short passages.
+    g = grid(*RINGS)
+    inst = instance(g, [(1, 7)], [(1, 1)])
+    round_trip = solve(inst, planner="st-astar:highway=1.5,long_highway=3")[0].paths[0]
+    straight = solve(inst, planner="st-astar:highway=3,long_highway=1.5")[0].paths[0]
+    assert any(r == 3 for r, _ in round_trip) and all(r == 1 for r, _ in straight) and len(straight) == 7
 
 
 def weighted_digraph(g: GridMap, weight: float, busy: float = 0.0) -> Any:
