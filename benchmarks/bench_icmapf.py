@@ -124,7 +124,7 @@ def _row(map_name: str, agents: int, paper: tuple, rows: list, spread: bool = Fa
     if p_ms is not None and ms is not None and ms > p_ms:
         misses.append(f"MS +{ms - p_ms:.1f}")
     if p_iu is not None and iu is not None and iu > p_iu:
-        misses.append(f"IU {iu / p_iu:.1f}x")
+        misses.append(f"IU {iu / p_iu:.2f}x")
     if agents <= 100 and statistics.median(times) > 10:
         misses.append("median runtime > 10 s")
 
