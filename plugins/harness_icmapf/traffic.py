@@ -97,13 +97,13 @@ def _long_enough(lanes: list[Cell], horizontal: bool, shortest: int) -> list[Cel
     if shortest <= 1:
         return lanes
     cells, kept = set(lanes), []
+    dr, dc = (0, 1) if horizontal else (1, 0)
     for r, c in lanes:
-        step = (0, 1) if horizontal else (1, 0)
-        run = [(r, c)]
-        if (r - step[0], c - step[1]) in cells:
+        if (r - dr, c - dc) in cells:
             continue  # not the first cell of its run
-        while (run[-1][0] + step[0], run[-1][1] + step[1]) in cells:
-            run.append((run[-1][0] + step[0], run[-1][1] + step[1]))
+        run = [(r, c)]
+        while (run[-1][0] + dr, run[-1][1] + dc) in cells:
+            run.append((run[-1][0] + dr, run[-1][1] + dc))
         kept += run if len(run) >= shortest else []
     return kept
 
